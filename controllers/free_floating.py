@@ -1,0 +1,191 @@
+"""The free-floating dynamics of the servicer (paper eq. 1-4, 9, 10, 12), once.
+
+A thin wrapper over a Pinocchio model whose root is a free-flyer joint at the satellite
+centre of mass (built by ``facility.models.pinocchio_servicer`` from ``lwr.xml``).
+
+Conventions (the boundary every caller meets):
+    * Base pose: position of the satellite COM in the inertial frame [m] and attitude
+      quaternion **wxyz** (satellite frame -> inertial).
+    * Base twist (``ServicerState``): linear velocity of the satellite COM and angular
+      velocity, **both in the inertial frame** [m/s, rad/s].
+    * Inside, Pinocchio's free-flyer convention is used: v_b = [v_local, w_local], i.e.
+      the satellite twist in the satellite frame. eq. 1's H_b, H_bm, c_b, J_b are
+      therefore expressed in those local coordinates; J*, H*, C* (eq. 2-3) do not
+      depend on that choice.
+    * End-effector twist x_e' = [v_tool (inertial), w_tool (inertial)]: the velocity of
+      the tool point and the angular velocity, both in inertial axes (Pinocchio's
+      LOCAL_WORLD_ALIGNED), so J_b, J_m, J* map onto that.
+    * Momentum: about the system centre of mass, inertial axes [N s, N m s].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg import cho_factor, cho_solve
+
+__all__ = ["ServicerState", "FreeFloatingModel"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass
+class ServicerState:
+    """What the flight software knows about the servicer at one instant.
+
+    Attributes:
+        base_pos_m: satellite COM position, inertial frame [m] (3,).
+        base_quat_wxyz: satellite attitude, satellite -> inertial, wxyz (4,).
+        base_lin_vel_mps: satellite COM velocity, inertial frame [m/s] (3,).
+        base_ang_vel_radps: satellite angular velocity, inertial frame [rad/s] (3,).
+        q_rad: LWR link-side joint positions [rad] (7,).
+        qd_radps: LWR link-side joint velocities [rad/s] (7,).
+    """
+
+    base_pos_m: np.ndarray
+    base_quat_wxyz: np.ndarray
+    base_lin_vel_mps: np.ndarray
+    base_ang_vel_radps: np.ndarray
+    q_rad: np.ndarray
+    qd_radps: np.ndarray
+
+
+def quat_wxyz_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion given as wxyz."""
+    w, x, y, z = quat_wxyz
+    return pin.Quaternion(w, x, y, z).normalized().matrix()
+
+
+class FreeFloatingModel:
+    """Free-floating servicer dynamics at one state: call ``update`` then read attributes.
+
+    After ``update(state)`` these hold (n = 7 joints):
+        H_b (6x6), H_bm (6xn), H_m (nxn), c_b (6), c_m (n): eq. 1, local base coordinates.
+        J_b (6x6), J_m (6xn): end-effector Jacobians of eq. 1 (x_e' = J_b v_b + J_m qd).
+        J_star (6xn): generalized Jacobian, eq. 3.
+        H_star (nxn), C_star (n): generalized inertia and bias, eq. 2.
+        ee_pos_m (3), ee_rot (3x3): tool pose in the inertial frame.
+        ee_twist (6): x_e' (inertial axes).
+        v (n+6): Pinocchio generalized velocity [v_local, w_local, qd].
+    Derived quantities (``Lambda``, ``J_bar``, ``Lambda_b``, ``mu``, ``momentum``) are
+    computed on demand from the cached factorizations.
+    """
+
+    def __init__(self, model: pin.Model, ee_frame: str = "tool") -> None:
+        if not model.existFrame(ee_frame):
+            raise ValueError(f"{ee_frame=} is not a frame of the Pinocchio model")
+        self.model = model
+        self.data = model.createData()
+        self.ee_frame_id = model.getFrameId(ee_frame)
+        self.n = model.nv - 6
+        self.q = pin.neutral(model)
+        self.v = np.zeros(model.nv)
+        self._zeros_nv = np.zeros(model.nv)
+
+    # ------------------------------------------------------------------ state in
+    def set_state(self, state: ServicerState) -> None:
+        """Load a state (inertial-frame base twist) into Pinocchio coordinates."""
+        q, v = self.q, self.v
+        q[0:3] = state.base_pos_m
+        w, x, y, z = state.base_quat_wxyz
+        norm = np.sqrt(w * w + x * x + y * y + z * z)
+        q[3:7] = (x / norm, y / norm, z / norm, w / norm)  # Pinocchio stores xyzw
+        q[7:] = state.q_rad
+        rot = quat_wxyz_to_matrix(state.base_quat_wxyz)
+        v[0:3] = rot.T @ state.base_lin_vel_mps
+        v[3:6] = rot.T @ state.base_ang_vel_radps
+        v[6:] = state.qd_radps
+
+    def update(self, state: ServicerState) -> "FreeFloatingModel":
+        """Compute eq. 1-3 quantities at ``state``; returns self."""
+        self.set_state(state)
+        model, data = self.model, self.data
+        pin.computeAllTerms(model, data, self.q, self.v)
+        pin.updateFramePlacement(model, data, self.ee_frame_id)
+        M = data.M
+        M = np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle only
+        self.M = M
+        self.H_b = M[:6, :6]
+        self.H_bm = M[:6, 6:]
+        self.H_m = M[6:, 6:]
+        self.c_b = data.nle[:6].copy()
+        self.c_m = data.nle[6:].copy()
+        J = pin.getFrameJacobian(model, data, self.ee_frame_id, _LWA)
+        self.J_b = J[:, :6]
+        self.J_m = J[:, 6:]
+        self._Hb_cho = cho_factor(self.H_b)
+        X = cho_solve(self._Hb_cho, self.H_bm)  # H_b^-1 H_bm, reused below
+        self.X = X
+        self.J_star = self.J_m - self.J_b @ X
+        self.H_star = self.H_m - self.H_bm.T @ X
+        self.C_star = self.c_m - X.T @ self.c_b
+        self._Hs_cho = cho_factor(self.H_star)
+        oMf = data.oMf[self.ee_frame_id]
+        self.ee_pos_m = oMf.translation.copy()
+        self.ee_rot = oMf.rotation.copy()
+        self.ee_twist = J @ self.v
+        self._Lambda = None
+        return self
+
+    # ------------------------------------------------------------- derived terms
+    def H_star_inv(self, rhs: np.ndarray) -> np.ndarray:
+        """H*^-1 rhs through the cached Cholesky factor."""
+        return cho_solve(self._Hs_cho, rhs)
+
+    @property
+    def Lambda(self) -> np.ndarray:
+        """Operational-space inertia, eq. 10: (J* H*^-1 J*^T)^-1 (6x6)."""
+        if self._Lambda is None:
+            lam_inv = self.J_star @ self.H_star_inv(self.J_star.T)
+            self._Lambda = np.linalg.inv(lam_inv)
+            self._Lambda = 0.5 * (self._Lambda + self._Lambda.T)
+        return self._Lambda
+
+    @property
+    def J_bar(self) -> np.ndarray:
+        """Dynamically consistent generalized inverse, eq. 9: H*^-1 J*^T Lambda (nx6)."""
+        return self.H_star_inv(self.J_star.T) @ self.Lambda
+
+    @property
+    def Lambda_b(self) -> np.ndarray:
+        """Base contribution of eq. 12: (J_b H_b^-1 J_b^T)^-1 (6x6).
+
+        With it, Lambda^-1 + Lambda_b^-1 = J M^-1 J^T, the whole system's end-effector
+        mobility (block inverse of eq. 1's mass matrix).
+        """
+        return np.linalg.inv(self.J_b @ cho_solve(self._Hb_cho, self.J_b.T))
+
+    def null_space_projector_T(self) -> np.ndarray:
+        """(I - J*^T J_bar^T), the torque null-space projector of eq. 8 (nxn)."""
+        return np.eye(self.n) - self.J_star.T @ self.J_bar.T
+
+    def mu(self) -> np.ndarray:
+        """eq. 12's mu: end-effector acceleration with tau = 0 and F_e = 0 (6,).
+
+        Computed as the classical acceleration [p_tool'' ; w'] (inertial axes) of the
+        free-floating system's forward dynamics with zero joint torque.
+        """
+        model, data = self.model, self.data
+        a0 = pin.aba(model, data, self.q, self.v, self._zeros_nv)
+        pin.forwardKinematics(model, data, self.q, self.v, a0)
+        acc = pin.getFrameClassicalAcceleration(model, data, self.ee_frame_id, _LWA)
+        return acc.vector.copy()
+
+    def ee_acceleration(self, tau: np.ndarray) -> np.ndarray:
+        """End-effector classical acceleration for joint torques ``tau`` (forward dynamics)."""
+        model, data = self.model, self.data
+        full = np.concatenate([np.zeros(6), tau])
+        a = pin.aba(model, data, self.q, self.v, full)
+        pin.forwardKinematics(model, data, self.q, self.v, a)
+        return pin.getFrameClassicalAcceleration(model, data, self.ee_frame_id, _LWA).vector.copy()
+
+    def momentum(self) -> np.ndarray:
+        """System linear and angular momentum about the system COM, inertial axes (6,)."""
+        h = pin.computeCentroidalMomentum(self.model, self.data, self.q, self.v)
+        return np.concatenate([h.linear, h.angular])
+
+    def base_generalized_momentum(self) -> np.ndarray:
+        """H_b v_b + H_bm qd: eq. 1's base-row momentum, local base coordinates (6,)."""
+        return self.H_b @ self.v[:6] + self.H_bm @ self.v[6:]

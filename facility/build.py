@@ -1,0 +1,82 @@
+"""From a validated Scenario to the objects the loop runs: plant, controller, trajectory."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.feedback_linearization import FeedbackLinearizationController
+from controllers.free_floating import FreeFloatingModel, ServicerState
+from controllers.jacobian_transpose import JacobianTransposeController
+from controllers.trajectory import MinimumJerkTrajectory, Waypoint
+from facility.joint_torque_loop import JointTorqueLoop
+from facility.models import JointParams, MountPose, SatelliteParams, pinocchio_servicer
+from facility.plants.reference import ReferencePlant
+from facility.scenario import Scenario
+
+__all__ = ["Setup", "build", "servicer_params", "make_controller", "make_trajectory"]
+
+
+@dataclass
+class Setup:
+    scenario: Scenario
+    plant: object
+    controller: object
+    trajectory: MinimumJerkTrajectory
+    model: FreeFloatingModel  # the flight software's model (owned by the controller)
+
+
+def servicer_params(scn: Scenario) -> tuple[SatelliteParams, MountPose, JointParams]:
+    arm = scn.arm
+    sat = SatelliteParams(scn.satellite.mass_kg, tuple(scn.satellite.inertia_kgm2))
+    mount = MountPose(tuple(scn.mount.pos_m), tuple(scn.mount.quat_wxyz))
+    joints = JointParams(
+        kind=arm.joints,
+        stiffness_Nm_per_rad=arm.stiffness_Nm_per_rad,
+        damping_Nms_per_rad=arm.damping_Nms_per_rad,
+        rotor_inertia_kgm2=arm.rotor_inertia_kgm2,
+        coulomb_Nm=arm.friction.coulomb_Nm,
+        viscous_Nms_per_rad=arm.friction.viscous_Nms_per_rad,
+    )
+    return sat, mount, joints
+
+
+def make_controller(scn: Scenario, model: FreeFloatingModel):
+    c = scn.controller
+    if c.type == "jacobian_transpose":
+        return JacobianTransposeController(model, c.kp, c.kd, c.null_damping_Nms_per_rad)
+    return FeedbackLinearizationController(model, c.kp, c.kd, c.mass, c.null_damping_Nms_per_rad)
+
+
+def initial_state(scn: Scenario) -> ServicerState:
+    """The servicer at rest: satellite COM at the inertial origin, axes aligned."""
+    return ServicerState(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), np.zeros(3),
+                         np.deg2rad(np.asarray(scn.arm.q0_deg)), np.zeros(7))
+
+
+def make_trajectory(scn: Scenario, model: FreeFloatingModel) -> MinimumJerkTrajectory:
+    """Waypoints are offsets from the tool pose at the initial state."""
+    model.update(initial_state(scn))
+    wps = [Waypoint(w.t_s, tuple(w.pos_offset_m), tuple(w.euler321_deg)) for w in scn.trajectory.waypoints]
+    return MinimumJerkTrajectory(model.ee_pos_m.copy(), model.ee_rot.copy(), wps)
+
+
+def build(scn: Scenario) -> Setup:
+    sat, mount, joints = servicer_params(scn)
+    model = FreeFloatingModel(pinocchio_servicer(sat, mount))
+    q0 = np.deg2rad(np.asarray(scn.arm.q0_deg))
+    tl = scn.arm.torque_loop
+    if scn.plant == "reference":
+        probe = ReferencePlant(sat, mount, joints, q0, None if joints.kind == "rigid" else
+                               JointTorqueLoop(tl.kt, tl.dt_s, np.ones(7)), dt_s=scn.dt_s)
+        if probe.flexible:
+            probe.torque_loop.limit_Nm = probe.tau_limit_Nm.copy()
+        plant = probe
+    else:
+        from facility.plants.facility import FacilityPlant
+
+        plant = FacilityPlant.from_scenario(scn, sat, mount, joints, q0)
+    trajectory = make_trajectory(scn, model)
+    controller = make_controller(scn, model)
+    return Setup(scn, plant, controller, trajectory, model)

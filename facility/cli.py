@@ -1,0 +1,154 @@
+"""The ``facility`` command line.
+
+Exit codes: 0 success; 1 a run ended abnormally (diverged, fault) or a comparison
+exceeded its tolerance; 2 bad input (scenario file, arguments); 3 a safety stop
+(a limit the facility would violate); 130 interrupted before any result.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from facility.errors import FacilityError, ScenarioError
+
+EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_SAFETY = 0, 1, 2, 3
+
+
+def _parse_set(items: list[str]) -> dict:
+    import yaml
+
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ScenarioError(f"--set {item}: expected dotted.path=value")
+        key, value = item.split("=", 1)
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError:
+            raise ScenarioError(f"--set {item}: the value is not valid YAML") from None
+    return out
+
+
+def _fmt(x, unit="", scale=1.0, digits=3):
+    if x is None:
+        return "-"
+    return f"{x * scale:.{digits}g}{unit}"
+
+
+def print_summary(s: dict, out=sys.stdout) -> None:
+    tr, base, mom, tm = s["tracking"], s["base"], s.get("momentum") or {}, s["timing"]
+    rows = [
+        ("scenario", f"{s['scenario']}  ({s['plant']}, {s['controller']}, {s['joints']} joints)"),
+        ("status", s["status"]),
+        ("steps", f"{s['steps']} x {s['dt_s'] * 1e3:g} ms"),
+        ("max tracking error (move)", f"{_fmt(tr['max_position_error_m'], ' mm', 1e3)}  {_fmt(tr['max_orientation_error_deg'], ' deg')}"),
+        ("max error (steady hold)", f"{_fmt(tr['steady_position_error_m'], ' mm', 1e3)}  {_fmt(tr['steady_orientation_error_deg'], ' deg')}"),
+        ("base motion", f"{_fmt(base['max_displacement_m'], ' mm', 1e3)}  {_fmt(base['max_rotation_deg'], ' deg')}"),
+        ("momentum drift", f"{_fmt(mom.get('max_linear_drift_Ns'), ' Ns')}  {_fmt(mom.get('max_angular_drift_Nms'), ' Nms')}"),
+        ("cycle p50 / p99", f"{_fmt(tm['cycle_us_p50'], ' us')} / {_fmt(tm['cycle_us_p99'], ' us')}   (x{_fmt(tm['real_time_factor'])} real time)"),
+    ]
+    emu = s.get("emulation")
+    if emu:
+        rows.append(("emulation error", f"{_fmt(emu.get('max_base_position_error_m'), ' mm', 1e3)}  {_fmt(emu.get('max_base_orientation_error_deg'), ' deg')}"))
+    width = max(len(r[0]) for r in rows)
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}", file=out)
+
+
+def cmd_run(args) -> int:
+    from facility.run import run_scenario
+    from facility.scenario import load_scenario
+
+    path = Path(args.scenario)
+    overrides = _parse_set(args.set)
+    scn = load_scenario(path, overrides)
+    out = Path(args.out) if args.out else Path("runs") / f"{scn.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out.mkdir(parents=True, exist_ok=True)
+    text = path.read_text(encoding="utf-8")
+    print(f"running {scn.name} ({scn.duration_s:g} s simulated) -> {out}", file=sys.stderr)
+    summary = run_scenario(scn, out, scenario_text=text, paced=args.paced)
+    summary.pop("_stage_ns", None)
+    print_summary(summary)
+    print(f"  wrote {out / 'summary.json'} and {out / 'trace.parquet'}")
+    status = summary["status"]
+    if status in ("ok",):
+        return EXIT_OK
+    if status == "interrupted":
+        return EXIT_OK
+    if status.startswith("SafetyStop"):
+        return EXIT_SAFETY
+    return EXIT_RUN_FAILED
+
+
+def cmd_validate(args) -> int:
+    from facility.scenario import load_scenario
+
+    scn = load_scenario(Path(args.scenario), _parse_set(args.set))
+    print(f"{args.scenario}: ok ({scn.name}: {scn.plant} plant, {scn.controller.type}, "
+          f"{scn.arm.joints} joints, {scn.duration_s:g} s)")
+    return EXIT_OK
+
+
+def cmd_schema(args) -> int:
+    from facility.scenario import Scenario
+
+    print(json.dumps(Scenario.model_json_schema(), indent=2))
+    return EXIT_OK
+
+
+def cmd_recover(args) -> int:
+    from facility.trace import JOURNAL_NAME, recover_journal
+
+    run_dir = Path(args.dir)
+    if not (run_dir / JOURNAL_NAME).exists():
+        raise ScenarioError(f"{run_dir}: no {JOURNAL_NAME} to recover")
+    path, rows = recover_journal(run_dir)
+    print(f"recovered {rows} rows into {path}")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="facility", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run a scenario; writes summary.json and trace.parquet")
+    r.add_argument("scenario", help="scenario YAML file")
+    r.add_argument("--out", help="output folder (default: runs/<name>-<time>)")
+    r.add_argument("--paced", action="store_true", help="pace the loop to the wall clock")
+    r.add_argument("--set", action="append", metavar="dotted.path=value", help="override a scenario field (repeatable)")
+    r.set_defaults(func=cmd_run)
+
+    v = sub.add_parser("validate", help="check a scenario file without running it")
+    v.add_argument("scenario")
+    v.add_argument("--set", action="append", metavar="dotted.path=value")
+    v.set_defaults(func=cmd_validate)
+
+    s = sub.add_parser("schema", help="print the JSON Schema of scenario files")
+    s.set_defaults(func=cmd_schema)
+
+    rc = sub.add_parser("recover", help="turn a killed run's journal into trace.parquet")
+    rc.add_argument("dir", help="run folder holding journal.arrows")
+    rc.set_defaults(func=cmd_recover)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except FacilityError as exc:
+        print(f"error: {exc}" if "\n" not in str(exc) else str(exc), file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

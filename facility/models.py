@@ -1,0 +1,202 @@
+"""Scene building: the one LWR description mounted in the scenes that use it.
+
+Every scene is built from ``mjcf/lwr.xml`` with MuJoCo's model-editing API (MjSpec),
+so the arm exists once. The same generated MJCF text is handed to Pinocchio, so the
+flight software's model and the simulated plant cannot drift apart.
+
+Frames: ``inertial`` is the orbit's inertial frame (the reference scene's MuJoCo world).
+``sat`` is the satellite body frame, origin at the satellite's centre of mass.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from facility.errors import ModelError
+
+MJCF_DIR = Path(__file__).resolve().parent / "mjcf"
+LWR_XML = MJCF_DIR / "lwr.xml"
+N_JOINTS = 7
+JOINT_NAMES = tuple(f"joint_{i}" for i in range(1, N_JOINTS + 1))
+MOTOR_NAMES = tuple(f"motor_{i}" for i in range(1, N_JOINTS + 1))
+SPRING_NAMES = tuple(f"spring_{i}" for i in range(1, N_JOINTS + 1))
+TOOL_SITE = "tool"
+LWR_PREFIX = "lwr/"
+LWR_BASE_BODY = "lwr_base"
+SAT_BODY = "satellite"
+
+
+@dataclass(frozen=True)
+class SatelliteParams:
+    """The servicer satellite (the LWR's floating base), paper Table 1.
+
+    Attributes:
+        mass_kg: satellite mass [kg].
+        inertia_kgm2: principal inertia about the satellite COM, in its body frame [kg m^2].
+    """
+
+    mass_kg: float = 150.0
+    inertia_kgm2: tuple[float, float, float] = (38.0, 20.0, 23.0)
+
+    def box_size_m(self) -> np.ndarray:
+        """Full side lengths of the uniform box with this mass and inertia [m] (for display)."""
+        ix, iy, iz = self.inertia_kgm2
+        sq = 6.0 / self.mass_kg * np.array([iy + iz - ix, ix + iz - iy, ix + iy - iz])
+        return np.sqrt(np.maximum(sq, 1e-4))
+
+
+@dataclass(frozen=True)
+class MountPose:
+    """Pose of the LWR base (``attachment_site``) in the satellite COM frame.
+
+    Default: centre of the satellite's +z face (the uniform box of Table 1's inertia has
+    half-height 0.59 m), arm axis along +z. A documented engineering choice: the paper
+    does not give the mounting.
+    """
+
+    pos_m: tuple[float, float, float] = (0.0, 0.0, 0.59)
+    quat_wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class JointParams:
+    """Joint model of the LWR.
+
+    Attributes:
+        kind: "rigid" or "flexible" (paper eq. 17-18).
+        stiffness_Nm_per_rad: K_m per joint; None keeps lwr.xml's values.
+        damping_Nms_per_rad: D_m per joint; None keeps lwr.xml's values.
+        rotor_inertia_kgm2: B per joint; None keeps lwr.xml's values.
+        coulomb_Nm: Coulomb friction per joint (0 = none), on the motor side of the
+            torque sensor for flexible joints (gear friction), on the joint if rigid.
+        viscous_Nms_per_rad: viscous friction per joint, same placement.
+    """
+
+    kind: str = "rigid"
+    stiffness_Nm_per_rad: tuple[float, ...] | None = None
+    damping_Nms_per_rad: tuple[float, ...] | None = None
+    rotor_inertia_kgm2: tuple[float, ...] | None = None
+    coulomb_Nm: tuple[float, ...] = field(default=(0.0,) * N_JOINTS)
+    viscous_Nms_per_rad: tuple[float, ...] = field(default=(0.0,) * N_JOINTS)
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("rigid", "flexible"):
+            raise ModelError(f"joints.kind={self.kind!r} is unknown; choose 'rigid' or 'flexible'")
+
+
+def lwr_spec(joints: JointParams) -> mujoco.MjSpec:
+    """The LWR of ``lwr.xml`` as an editable spec, in the requested joint variant."""
+    spec = mujoco.MjSpec.from_file(str(LWR_XML))
+    if joints.kind == "rigid":
+        for name in SPRING_NAMES:
+            spec.delete(spec.tendon(name))
+        for i, name in enumerate(MOTOR_NAMES):
+            act = spec.actuator(name)
+            act.target = JOINT_NAMES[i]
+            spec.delete(spec.body(f"rotor_{i + 1}"))
+        friction_joints = JOINT_NAMES
+    else:
+        for i in range(N_JOINTS):
+            tendon = spec.tendon(SPRING_NAMES[i])
+            if joints.stiffness_Nm_per_rad is not None:
+                tendon.stiffness = _coef(joints.stiffness_Nm_per_rad[i])
+            if joints.damping_Nms_per_rad is not None:
+                tendon.damping = _coef(joints.damping_Nms_per_rad[i])
+            if joints.rotor_inertia_kgm2 is not None:
+                spec.joint(MOTOR_NAMES[i]).armature = float(joints.rotor_inertia_kgm2[i])
+        friction_joints = MOTOR_NAMES
+    for i, name in enumerate(friction_joints):
+        jnt = spec.joint(name)
+        jnt.frictionloss = float(joints.coulomb_Nm[i])
+        jnt.damping = _coef(joints.viscous_Nms_per_rad[i])
+    return spec
+
+
+def _coef(linear: float) -> list[float]:
+    # MuJoCo 4 stores stiffness/damping as polynomial coefficients [linear, 0, 0].
+    return [float(linear), 0.0, 0.0]
+
+
+def servicer_spec(
+    satellite: SatelliteParams, mount: MountPose, joints: JointParams
+) -> mujoco.MjSpec:
+    """The free-floating servicer: the satellite as a free body carrying the LWR, zero g.
+
+    The satellite body frame is at its COM; its free joint is the only root joint.
+    """
+    spec = mujoco.MjSpec()
+    spec.modelname = "servicer"
+    spec.compiler.degree = False
+    spec.option.timestep = 0.001
+    # RK4: the orbit's truth must conserve momentum. Over the 30 s paper run the
+    # semi-implicit Euler of implicitfast drifts 1.7e-4 of the peak joint-induced
+    # momentum, RK4 2e-10, for about the same cycle cost (the step is not the bottleneck).
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    spec.option.gravity = [0.0, 0.0, 0.0]
+    # Nothing in orbit touches anything: no collision work at all.
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    sat = spec.worldbody.add_body(name=SAT_BODY)
+    sat.add_freejoint(name="satellite_free")
+    sat.mass = satellite.mass_kg
+    sat.inertia = list(satellite.inertia_kgm2)
+    sat.ipos = [0.0, 0.0, 0.0]
+    sat.explicitinertial = True
+    sat.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=list(0.5 * satellite.box_size_m()),
+        rgba=[0.75, 0.7, 0.3, 0.6],
+        contype=0,
+        conaffinity=0,
+        group=2,
+        density=0.0,
+    )
+    site = sat.add_site(name="lwr_mount", pos=list(mount.pos_m), quat=list(mount.quat_wxyz))
+    spec.attach(lwr_spec(joints), site=site, prefix=LWR_PREFIX)
+    return spec
+
+
+def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
+    """Compile a spec, turning MuJoCo's compiler errors into ModelError."""
+    try:
+        return spec.compile()
+    except ValueError as exc:
+        raise ModelError(f"MuJoCo could not compile the model: {exc}") from None
+
+
+def pinocchio_servicer(satellite: SatelliteParams, mount: MountPose):
+    """Pinocchio model of the rigid free-floating servicer, loaded from ``lwr.xml``.
+
+    The root is a free-flyer joint ``satellite_free`` whose frame is the satellite COM
+    frame carrying Table 1's inertia; the LWR (rotor joints locked away: the flight
+    software's model is the rigid arm of eq. 1) hangs below frame ``lwr_mount``.
+    Pinocchio's conventions apply: q = [p (3), quat xyzw (4), q_arm (7)],
+    v = [v_sat_local (3), w_sat_local (3), qd_arm (7)].
+    """
+    import pinocchio as pin
+
+    arm = pin.buildModelFromMJCF(str(LWR_XML))
+    if isinstance(arm, tuple):
+        arm = arm[0]
+    rotors = [arm.getJointId(name) for name in MOTOR_NAMES]
+    arm = pin.buildReducedModel(arm, rotors, pin.neutral(arm))
+
+    sat = pin.Model()
+    sat.name = "servicer"
+    jid = sat.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "satellite_free")
+    inertia = pin.Inertia(
+        satellite.mass_kg, np.zeros(3), np.diag(np.asarray(satellite.inertia_kgm2, float))
+    )
+    sat.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
+    sat.addBodyFrame(SAT_BODY, jid, pin.SE3.Identity(), 0)
+    w, x, y, z = mount.quat_wxyz
+    placement = pin.SE3(pin.Quaternion(w, x, y, z).normalized().matrix(), np.asarray(mount.pos_m, float))
+    fid = sat.addFrame(pin.Frame("lwr_mount", jid, 0, placement, pin.FrameType.OP_FRAME))
+    model = pin.appendModel(sat, arm, fid, pin.SE3.Identity())
+    model.gravity.linear[:] = 0.0
+    return model

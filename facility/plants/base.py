@@ -1,0 +1,64 @@
+"""The plant interface shared by the reference simulation, the facility and test fakes."""
+
+from __future__ import annotations
+
+import abc
+
+import numpy as np
+
+from controllers.free_floating import ServicerState
+
+__all__ = ["Plant", "Measurement"]
+
+
+class Measurement:
+    """Sensor readings of the LWR at one instant (preallocated, overwritten each cycle).
+
+    Attributes:
+        q_rad, qd_radps: link-side encoders (7,).
+        theta_rad, thetad_radps: motor-side encoders (7,); equal to q, qd on rigid joints.
+        tau_sensor_Nm: joint torque sensors (7,); the applied torque on rigid joints.
+    """
+
+    __slots__ = ("q_rad", "qd_radps", "theta_rad", "thetad_radps", "tau_sensor_Nm", "tau_sensor_dot")
+
+    def __init__(self, n: int = 7) -> None:
+        self.q_rad = np.zeros(n)
+        self.qd_radps = np.zeros(n)
+        self.theta_rad = np.zeros(n)
+        self.thetad_radps = np.zeros(n)
+        self.tau_sensor_Nm = np.zeros(n)
+        self.tau_sensor_dot = np.zeros(n)
+
+
+class Plant(abc.ABC):
+    """What the 1 ms loop drives. Stages are separate calls so the loop can time each."""
+
+    name: str = "plant"
+    joints: str = "rigid"
+
+    @abc.abstractmethod
+    def sense(self) -> Measurement:
+        """Read the sensors (no physics)."""
+
+    @abc.abstractmethod
+    def base_state(self, meas: Measurement, t_s: float) -> ServicerState:
+        """The servicer state the flight software receives (base + joints)."""
+
+    @abc.abstractmethod
+    def actuate(self, tau_cmd_Nm: np.ndarray) -> None:
+        """Take the controller's joint torques for the next step."""
+
+    def command(self, k: int) -> None:
+        """Slow-rate work at cycle k (the facility's KUKA command); none by default."""
+
+    @abc.abstractmethod
+    def step(self) -> None:
+        """Advance the physics by one period."""
+
+    def extra_channels(self) -> list[str]:
+        """Names of plant-specific trace columns."""
+        return []
+
+    def record_extra(self, out: np.ndarray) -> None:
+        """Write plant-specific trace values into ``out`` (same order as extra_channels)."""

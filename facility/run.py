@@ -1,0 +1,125 @@
+"""Run a scenario end to end: build, loop, trace, summary."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import signal
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from facility.build import build
+from facility.rt_loop import AsFastAsPossible, PacedClock, run_loop
+from facility.rt_loop.loop import StopRequest
+from facility.scenario import Scenario
+from facility.summary import base_metrics, momentum_metrics, timing_metrics, tracking_metrics
+from facility.trace import TraceRecorder, read_trace, trace_columns
+
+__all__ = ["run_scenario", "SUMMARY_NAME"]
+
+SUMMARY_NAME = "summary.json"
+
+
+def _git_revision() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent,
+                             capture_output=True, text=True, timeout=5)
+        return out.stdout.strip() if out.returncode == 0 else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("oos-facility")
+    except Exception:  # noqa: BLE001 - not installed as a distribution
+        return "unknown"
+
+
+def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", paced: bool = False,
+                 profile: bool = False, viewer=None, progress=None, handle_sigint: bool = True) -> dict:
+    """Run ``scn``; write trace.parquet and summary.json into ``out_dir`` (if given).
+
+    Returns the summary dict. A fault ends the run with ``status`` naming it; the trace
+    up to the fault is kept. SIGINT ends it cleanly with status "interrupted".
+    """
+    setup = build(scn)
+    plant = setup.plant
+    steps = int(round(scn.duration_s / scn.dt_s))
+    columns = trace_columns(plant.joints == "flexible", plant.extra_channels())
+    meta = {
+        "scenario": scn.name,
+        "plant": plant.name,
+        "scenario_yaml": scenario_text,
+        "scenario_sha256": hashlib.sha256(scenario_text.encode()).hexdigest(),
+        "package_version": _version(),
+        "git_revision": _git_revision(),
+        "dt_s": scn.dt_s,
+        "frames": "inertial frame for base_*, ee_*, ref_*, err_*; quaternions wxyz",
+    }
+    recorder = TraceRecorder(columns, out_dir, flush_rows=100, metadata=meta)
+    stop = StopRequest()
+    old_handler = None
+    if handle_sigint:
+        def _on_sigint(signum, frame):
+            stop.requested = True
+        try:
+            old_handler = signal.signal(signal.SIGINT, _on_sigint)
+        except ValueError:  # not the main thread
+            old_handler = None
+    clock = PacedClock(scn.dt_s) if paced else AsFastAsPossible()
+
+    def on_block(k):
+        if viewer is not None:
+            viewer.on_block(recorder, k)
+        if progress is not None:
+            progress(k, steps)
+
+    try:
+        res = run_loop(plant, setup.controller, setup.trajectory, steps, scn.dt_s, recorder, clock,
+                       stop=stop, profile=profile, on_block=on_block)
+    finally:
+        if old_handler is not None:
+            signal.signal(signal.SIGINT, old_handler)
+    arr = recorder.array()
+    trace = {c: arr[:, i] for i, c in enumerate(columns)}
+    summary = summarize(scn, setup, trace, res)
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        recorder.close({"status": summary["status"]})
+        (out_dir / SUMMARY_NAME).write_text(json.dumps(summary, indent=2) + "\n")
+    if viewer is not None:
+        viewer.finish(recorder)
+    summary["_stage_ns"] = res.stage_ns
+    return summary
+
+
+def summarize(scn: Scenario, setup, trace: dict, res) -> dict:
+    plant = setup.plant
+    wps = scn.trajectory.waypoints
+    move = (wps[0].t_s, wps[-1].t_s)
+    steady = (min(wps[-1].t_s + scn.metrics.settle_s, scn.duration_s), scn.duration_s)
+    summary = {
+        "scenario": scn.name,
+        "plant": plant.name,
+        "controller": scn.controller.type,
+        "joints": plant.joints,
+        "dt_s": scn.dt_s,
+        "duration_s": scn.duration_s,
+        "steps": int(res.steps_done),
+        "status": res.status,
+        "tracking": tracking_metrics(trace, move, steady),
+        "base": base_metrics(trace),
+        "momentum": momentum_metrics(trace, setup.model),
+        "timing": timing_metrics(trace, res.wall_s, res.steps_done * scn.dt_s),
+        "clock": res.clock,
+    }
+    if hasattr(plant, "summary_extra"):
+        summary.update(plant.summary_extra(trace))
+    if hasattr(plant, "warnings"):
+        summary["mujoco_warnings"] = plant.warnings()
+    return summary

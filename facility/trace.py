@@ -1,0 +1,172 @@
+"""Trace recording: one row per cycle, flat float64 columns, crash-safe journal.
+
+While a run goes, rows fill a preallocated block; every ``flush_rows`` rows (100 ms at
+1 kHz) the block is appended to ``journal.arrows`` (an Arrow IPC stream) and flushed to
+the OS, so a run killed at any moment leaves everything up to the last flush. At the end
+``trace.parquet`` is written with metadata. ``recover`` turns a journal into a trace.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.ipc as ipc
+import pyarrow.parquet as pq
+
+__all__ = ["trace_columns", "TraceRecorder", "recover_journal", "JOURNAL_NAME", "TRACE_NAME", "COLUMN_UNITS"]
+
+JOURNAL_NAME = "journal.arrows"
+TRACE_NAME = "trace.parquet"
+_XYZ = ("x", "y", "z")
+_WXYZ = ("w", "x", "y", "z")
+
+
+def _j(prefix: str) -> list[str]:
+    return [f"{prefix}_{i}" for i in range(1, 8)]
+
+
+def trace_columns(flexible: bool, extra: list[str] | None = None) -> list[str]:
+    """The documented trace columns, in order (see docs/trace_schema.md)."""
+    cols = ["t_s"] + _j("q") + _j("qd") + _j("tau_cmd")
+    cols += [f"base_pos_{a}" for a in _XYZ] + [f"base_quat_{a}" for a in _WXYZ]
+    cols += [f"base_linvel_{a}" for a in _XYZ] + [f"base_angvel_{a}" for a in _XYZ]
+    cols += [f"ee_pos_{a}" for a in _XYZ] + [f"ee_quat_{a}" for a in _WXYZ]
+    cols += [f"ref_pos_{a}" for a in _XYZ] + [f"ref_quat_{a}" for a in _WXYZ]
+    cols += [f"err_pos_{a}" for a in _XYZ] + [f"err_ori_{a}" for a in _XYZ]
+    if flexible:
+        cols += _j("theta") + _j("tau_sensor")
+    cols += list(extra or [])
+    cols += ["cycle_us"]
+    return cols
+
+
+def _unit(col: str) -> str:
+    table = [
+        ("t_s", "s"), ("qd_", "rad/s"), ("q_", "rad"), ("tau_", "N m"), ("theta_", "rad"),
+        ("base_pos", "m"), ("lab_base_pos", "m"), ("ee_pos", "m"), ("ref_pos", "m"), ("err_pos", "m"),
+        ("base_linvel", "m/s"), ("base_angvel", "rad/s"), ("err_ori", "rad"), ("quat", "1 (unit quaternion, wxyz)"),
+        ("kuka_q", "rad"), ("cycle_us", "us"),
+    ]
+    for prefix, unit in table:
+        if col.startswith(prefix) or prefix in col:
+            return unit
+    return ""
+
+
+COLUMN_UNITS = _unit
+
+
+class TraceRecorder:
+    """Preallocated row blocks, journaled to Arrow IPC every ``flush_rows`` rows."""
+
+    def __init__(self, columns: list[str], out_dir: Path | None, flush_rows: int = 100,
+                 metadata: dict[str, str] | None = None) -> None:
+        self.columns = columns
+        self.ncols = len(columns)
+        self.flush_rows = int(flush_rows)
+        self.schema = pa.schema([pa.field(c, pa.float64()) for c in columns],
+                                metadata={k: str(v) for k, v in (metadata or {}).items()})
+        self._block = np.zeros((self.flush_rows, self.ncols))
+        self._n = 0
+        self._blocks: list[np.ndarray] = []
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self._sink = None
+        self._writer = None
+        if self.out_dir is not None:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            self._sink = open(self.out_dir / JOURNAL_NAME, "wb")
+            self._writer = ipc.new_stream(self._sink, self.schema)
+
+    def row(self) -> np.ndarray:
+        """The next row to fill (a view; valid until the next call)."""
+        if self._n == self.flush_rows:
+            self.flush()
+        r = self._block[self._n]
+        self._n += 1
+        return r
+
+    def flush(self) -> None:
+        if self._n == 0:
+            return
+        block = self._block[: self._n].copy()
+        self._blocks.append(block)
+        if self._writer is not None:
+            self._writer.write_batch(pa.RecordBatch.from_arrays(
+                [pa.array(block[:, i]) for i in range(self.ncols)], schema=self.schema))
+            self._sink.flush()
+        self._n = 0
+
+    def array(self) -> np.ndarray:
+        """Every row recorded so far (rows x columns)."""
+        self.flush()
+        if not self._blocks:
+            return np.zeros((0, self.ncols))
+        if len(self._blocks) > 1:
+            self._blocks = [np.concatenate(self._blocks)]
+        return self._blocks[0]
+
+    def close(self, metadata: dict[str, str] | None = None) -> Path | None:
+        """Write trace.parquet (with metadata) and close the journal."""
+        arr = self.array()
+        if self._writer is not None:
+            self._writer.close()
+            self._sink.close()
+            self._writer = None
+        if self.out_dir is None:
+            return None
+        meta = dict(self.schema.metadata or {})
+        meta.update({k.encode(): str(v).encode() for k, v in (metadata or {}).items()})
+        return write_parquet(arr, self.columns, self.out_dir / TRACE_NAME, meta)
+
+
+def write_parquet(arr: np.ndarray, columns: list[str], path: Path, metadata: dict) -> Path:
+    fields = [pa.field(c, pa.float64(), metadata={"unit": _unit(c)}) for c in columns]
+    schema = pa.schema(fields, metadata=metadata)
+    table = pa.Table.from_arrays([pa.array(arr[:, i]) for i in range(len(columns))], schema=schema)
+    tmp = path.with_suffix(".parquet.tmp")
+    pq.write_table(table, tmp)
+    tmp.replace(path)
+    return path
+
+
+def recover_journal(run_dir: Path) -> tuple[Path, int]:
+    """Turn ``run_dir/journal.arrows`` into ``run_dir/trace.parquet``; returns (path, rows).
+
+    Reads every complete record batch; a batch cut short by a crash is dropped.
+    """
+    run_dir = Path(run_dir)
+    batches = []
+    schema = None
+    with open(run_dir / JOURNAL_NAME, "rb") as fh:
+        try:
+            reader = ipc.open_stream(fh)
+        except pa.ArrowInvalid as exc:
+            raise ValueError(f"{run_dir / JOURNAL_NAME}: not an Arrow stream ({exc})") from None
+        schema = reader.schema
+        while True:
+            try:
+                batches.append(reader.read_next_batch())
+            except StopIteration:
+                break
+            except (pa.ArrowInvalid, OSError):
+                break  # truncated tail of a killed run
+    table = pa.Table.from_batches(batches, schema=schema)
+    arr = np.column_stack([table.column(i).to_numpy() for i in range(table.num_columns)]) if table.num_rows else np.zeros((0, len(schema)))
+    meta = dict(schema.metadata or {})
+    meta[b"recovered"] = b"true"
+    path = write_parquet(arr, schema.names, run_dir / TRACE_NAME, meta)
+    return path, table.num_rows
+
+
+def read_trace(run_dir: Path) -> tuple[dict[str, np.ndarray], dict]:
+    """Columns of ``run_dir/trace.parquet`` as numpy arrays, plus the decoded metadata."""
+    table = pq.read_table(Path(run_dir) / TRACE_NAME)
+    meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
+    return {name: table.column(name).to_numpy() for name in table.column_names}, meta
+
+
+def json_dumps(obj) -> str:
+    return json.dumps(obj, indent=2, sort_keys=False)
