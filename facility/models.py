@@ -10,8 +10,6 @@ Frames: ``inertial`` is the orbit's inertial frame (the reference scene's MuJoCo
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -91,14 +89,19 @@ class JointParams:
 
 
 def lwr_spec(joints: JointParams) -> mujoco.MjSpec:
-    """The LWR of ``lwr.xml`` as an editable spec, in the requested joint variant."""
+    """The LWR of ``lwr.xml`` as an editable spec, in the requested joint variant.
+
+    Rigid: the rotor bodies and springs are removed and each actuator drives its link
+    joint directly. Flexible: the springs get the requested K_m, D_m and the rotors B.
+    Friction goes where it acts in the hardware: on the rotors (gear friction, before
+    the torque sensor) for flexible joints, on the joints themselves if rigid.
+    """
     spec = mujoco.MjSpec.from_file(str(LWR_XML))
     if joints.kind == "rigid":
         for name in SPRING_NAMES:
             spec.delete(spec.tendon(name))
         for i, name in enumerate(MOTOR_NAMES):
-            act = spec.actuator(name)
-            act.target = JOINT_NAMES[i]
+            spec.actuator(name).target = JOINT_NAMES[i]
             spec.delete(spec.body(f"rotor_{i + 1}"))
         friction_joints = JOINT_NAMES
     else:
@@ -161,12 +164,71 @@ def servicer_spec(
     return spec
 
 
+KUKA_PREFIX = "kuka/"
+LAB_XML = MJCF_DIR / "kuka_lwr_target.xml"
+
+
+@dataclass(frozen=True)
+class AdapterParams:
+    """The adapter between the KUKA flange and the LWR base.
+
+    Not in the paper: an aluminium plate-and-tube adapter, 0.15 m long, 6 kg, is a
+    plausible engineering value for carrying a 16 kg LWR on an ISO 9409 flange.
+    """
+
+    length_m: float = 0.15
+    mass_kg: float = 6.0
+    radius_m: float = 0.08
+
+
+def lab_spec(joints: JointParams, adapter: AdapterParams = AdapterParams()) -> mujoco.MjSpec:
+    """The lab: ``kuka_lwr_target.xml`` plus the adapter and the LWR on the KUKA flange.
+
+    The LWR base (``lwr/lwr_base``) sits ``adapter.length_m`` along the flange z axis,
+    axes aligned with the flange.
+    """
+    spec = mujoco.MjSpec.from_file(str(LAB_XML))
+    flange_site = spec.site(KUKA_PREFIX + "attachment_site")
+    if flange_site is None:
+        raise ModelError(f"{LAB_XML}: the KUKA has no site 'attachment_site' on its flange")
+    flange_body = flange_site.parent
+    adapter_body = flange_body.add_body(name="adapter", pos=list(flange_site.pos), quat=list(flange_site.quat))
+    adapter_body.mass = adapter.mass_kg
+    r, h = adapter.radius_m, adapter.length_m
+    adapter_body.ipos = [0.0, 0.0, h / 2]
+    izz = 0.5 * adapter.mass_kg * r * r
+    ixx = adapter.mass_kg * (3 * r * r + h * h) / 12.0
+    adapter_body.inertia = [ixx, ixx, izz]
+    adapter_body.explicitinertial = True
+    adapter_body.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, h / 2, 0], pos=[0, 0, h / 2],
+                          rgba=[0.55, 0.55, 0.6, 1], contype=0, conaffinity=0, group=2, density=0.0)
+    mount = adapter_body.add_site(name="lwr_mount", pos=[0.0, 0.0, h])
+    spec.attach(lwr_spec(joints), site=mount, prefix=LWR_PREFIX)
+    return spec
+
+
 def compile_spec(spec: mujoco.MjSpec) -> mujoco.MjModel:
     """Compile a spec, turning MuJoCo's compiler errors into ModelError."""
     try:
         return spec.compile()
     except ValueError as exc:
         raise ModelError(f"MuJoCo could not compile the model: {exc}") from None
+
+
+def pinocchio_lwr():
+    """Pinocchio model of the rigid LWR on a fixed base, loaded from ``lwr.xml``.
+
+    The rotor joints are locked away (their bodies are massless), leaving the 7 link
+    joints. Gravity is Pinocchio's default (0, 0, -9.81) in the LWR base frame; callers
+    that need another direction set ``model.gravity``.
+    """
+    import pinocchio as pin
+
+    arm = pin.buildModelFromMJCF(str(LWR_XML))
+    if isinstance(arm, tuple):
+        arm = arm[0]
+    rotors = [arm.getJointId(name) for name in MOTOR_NAMES]
+    return pin.buildReducedModel(arm, rotors, pin.neutral(arm))
 
 
 def pinocchio_servicer(satellite: SatelliteParams, mount: MountPose):
@@ -180,12 +242,7 @@ def pinocchio_servicer(satellite: SatelliteParams, mount: MountPose):
     """
     import pinocchio as pin
 
-    arm = pin.buildModelFromMJCF(str(LWR_XML))
-    if isinstance(arm, tuple):
-        arm = arm[0]
-    rotors = [arm.getJointId(name) for name in MOTOR_NAMES]
-    arm = pin.buildReducedModel(arm, rotors, pin.neutral(arm))
-
+    arm = pinocchio_lwr()
     sat = pin.Model()
     sat.name = "servicer"
     jid = sat.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "satellite_free")

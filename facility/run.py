@@ -49,6 +49,14 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
     """
     setup = build(scn)
     plant = setup.plant
+    feasibility = None
+    if plant.name == "facility" and scn.facility.feasibility_check:
+        from facility.build import initial_state
+        from facility.feasibility import check_kuka_feasibility, predict_base_motion
+
+        prediction = predict_base_motion(setup.model, setup.trajectory, initial_state(scn), scn.duration_s,
+                                         initial_momentum=scn.facility.initial_momentum)
+        feasibility = check_kuka_feasibility(plant, prediction)  # raises SafetyStop if refused
     steps = int(round(scn.duration_s / scn.dt_s))
     columns = trace_columns(plant.joints == "flexible", plant.extra_channels())
     meta = {
@@ -88,6 +96,8 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
     arr = recorder.array()
     trace = {c: arr[:, i] for i, c in enumerate(columns)}
     summary = summarize(scn, setup, trace, res)
+    if feasibility is not None:
+        summary["feasibility"] = feasibility
     if out_dir is not None:
         out_dir = Path(out_dir)
         recorder.close({"status": summary["status"]})

@@ -173,6 +173,31 @@ class TrajectoryCfg(_Strict):
         return v
 
 
+class KukaServoCfg(_Strict):
+    """The KUKA's joint position servo: PD + integral + velocity and model feed-forward."""
+
+    bandwidth_hz: float = Field(15.0, gt=0, le=100, allow_inf_nan=False, description="closed-loop bandwidth of each axis [Hz]")
+    damping_ratio: float = Field(1.0, gt=0, allow_inf_nan=False, description="damping ratio of each axis [-]")
+    integral_time_s: float = Field(0.2, gt=0, allow_inf_nan=False, description="integral time constant [s]")
+
+
+class FacilityCfg(_Strict):
+    """The emulated facility (used when plant: facility)."""
+
+    kuka_period_cycles: Literal[1, 4, 12] = Field(4, description="KUKA command period in 1 ms cycles (4 = RSI)")
+    kuka_delay_periods: int = Field(0, ge=0, le=10, description="transport delay of a KUKA command, in KUKA command periods")
+    kuka_interpolate: bool = Field(True, description="interpolate linearly between delivered KUKA commands")
+    kuka_home_deg: tuple[float, ...] | None = Field(None, description="KUKA start configuration [deg]; default: kuka.xml keyframe home")
+    kuka_servo: KukaServoCfg = KukaServoCfg()
+    base_integrator: Literal["momentum", "acceleration"] = Field("momentum", description="virtual base: momentum form (default) or acceleration form of eq. 1's first row")
+    initial_momentum: tuple[float, ...] = Field((0.0,) * 6, description="system momentum [P (N s) x3, L (N m s) x3] about the COM, inertial axes")
+    gravity_compensation: bool = Field(True, description="add g(q) for the LWR base's current orientation in the lab")
+    feasibility_check: bool = Field(True, description="predict the base motion before the run and refuse runs the KUKA cannot follow")
+
+    _h = field_validator("initial_momentum", mode="before")(_vec(6))
+    _k = field_validator("kuka_home_deg", mode="before")(_vec(6))
+
+
 class MetricsCfg(_Strict):
     """How summary windows are chosen."""
 
@@ -193,6 +218,7 @@ class Scenario(_Strict):
     arm: ArmCfg = ArmCfg()
     controller: ControllerCfg
     trajectory: TrajectoryCfg
+    facility: FacilityCfg = FacilityCfg()
     metrics: MetricsCfg = MetricsCfg()
 
     @model_validator(mode="after")

@@ -113,3 +113,19 @@ def timing_metrics(trace: dict, wall_s: float, sim_s: float) -> dict:
         "cycle_us_p50": float(np.percentile(cyc, 50)) if len(cyc) else None,
         "cycle_us_p99": float(np.percentile(cyc, 99)) if len(cyc) else None,
     }
+
+
+def emulation_metrics(trace: dict) -> dict:
+    """How faithful the facility is: where the KUKA physically put the LWR base (mapped
+    back to the inertial frame, as the satellite pose it implies) against the virtual
+    satellite base of the integrator."""
+    if len(trace["t_s"]) == 0:
+        return {"max_base_position_error_m": None, "max_base_orientation_error_deg": None}
+    dp = np.linalg.norm(_cols(trace, "lab_base_pos", "xyz") - _cols(trace, "base_pos", "xyz"), axis=1)
+    da = quat_angle_deg(_cols(trace, "lab_base_quat", "wxyz"), _cols(trace, "base_quat", "wxyz"))
+    return {
+        "max_base_position_error_m": float(dp.max()),
+        "max_base_orientation_error_deg": float(da.max()),
+        "rms_base_position_error_m": float(np.sqrt(np.mean(dp * dp))),
+        "rms_base_orientation_error_deg": float(np.sqrt(np.mean(da * da))),
+    }

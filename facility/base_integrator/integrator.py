@@ -1,0 +1,312 @@
+"""The virtual satellite base of the facility: Fig. 8's integration of eq. 1's first row.
+
+On the facility the satellite does not exist. Every 1 ms cycle this integrator
+propagates its pose and twist from the LWR's *measured* joint positions and velocities,
+and the KUKA then places the LWR base where the virtual satellite would carry it.
+
+Instants (the contract with the 1 ms loop). Call ``step(q, qd)`` once per cycle with the
+joints measured at the start of that cycle. Step number k after ``reset`` (k = 0, 1, ...)
+returns the state at t_k = t_reset + k dt, the instant of the joints it was given:
+step 0 returns the reset pose, step k integrates the pose from sample k-1 to sample k
+using only samples k-1 and k (causal; nothing is extrapolated ahead).
+
+Two forms of eq. 1's first row (F_b = 0, F_e = 0):
+
+* ``"momentum"`` (default): its integral. The system momentum h about the system COM
+  is constant, so at every sample the base twist follows algebraically from (q, qd):
+  A_G[:, :6] v_b = h - A_G[:, 6:] qd, A_G = ``pin.computeCentroidalMap``. The system COM
+  moves uniformly (c' = P / m), so the base position follows from the attitude and the
+  COM's position in the base frame (p = c - R c_b(q)); only the attitude is integrated.
+* ``"acceleration"``: eq. 1's first row itself, H_b v_b' = -(H_bm qdd + c_b), with qdd the
+  backward difference of the measured qd, integrated for v_b (midpoint rule), then
+  the pose. Kept as an option and as a check of the momentum form.
+
+Attitude, both forms: trapezoid on SO(3), R_k = R_{k-1} exp(dt/2 (w_{k-1} + w_k)) (body
+rates). Fed the joints of the MuJoCo RK4 reference run (paper_sim_jt, 30 s, 1 ms), the
+momentum form reproduces its base pose to 2e-11 m / 1e-8 deg; forward Euler on SE(3)
+reads 1.6e-6 m / 5.2e-4 deg, Adams-Bashforth 2 7.6e-10 m / 2.1e-7 deg, and a pose one
+sample ahead of its joints 3.1e-6 m / 1.0e-3 deg. About 15-20 us per step.
+
+Frames and conventions, as ``controllers.free_floating``: base pose = satellite COM in
+the inertial frame, quaternion wxyz (satellite -> inertial); ``ServicerState`` twists in
+inertial axes; momentum [N s, N m s] about the system COM, inertial axes. Pinocchio's
+free-flyer twist (base axes) is used inside, with the base placed at the identity so
+A_G, H_b and c_b come out in base axes (zero gravity: they do not depend on the pose).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+from scipy.linalg.lapack import dgesv, dposv
+
+from controllers.free_floating import ServicerState
+from facility.errors import ModelError
+
+__all__ = ["VirtualBaseIntegrator", "MODES"]
+
+MODES = ("momentum", "acceleration")
+
+
+def _vector(name: str, value, n: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.shape != (n,) or not np.isfinite(arr).all():
+        raise ValueError(f"{name}: expected {n} finite numbers, got {value!r}")
+    return arr
+
+
+class VirtualBaseIntegrator:
+    """Propagates the virtual satellite base from measured joints, once per cycle.
+
+    Args:
+        model: Pinocchio model of the rigid servicer whose root joint is a free-flyer at
+            the satellite COM (``facility.models.pinocchio_servicer``); zero gravity.
+        dt_s: cycle period [s].
+        mode: "momentum" (integral form, default) or "acceleration" (eq. 1, first row).
+        initial_momentum: system momentum [P (N s), L (N m s)] about the system COM,
+            inertial axes (6,); zeros (the servicer at rest) by default.
+
+    The returned ``ServicerState`` is one preallocated object overwritten by every
+    ``step``: copy what must outlive the cycle.
+    """
+
+    def __init__(self, model: pin.Model, dt_s: float, mode: str = "momentum",
+                 initial_momentum: np.ndarray | None = None) -> None:
+        if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
+            raise ModelError(f"{model.name=}: the base integrator needs a free-flyer root joint")
+        if mode not in MODES:
+            raise ValueError(f"{mode=} is unknown; choose one of {list(MODES)}")
+        if not (np.isfinite(dt_s) and dt_s > 0.0):
+            raise ValueError(f"{dt_s=}: expected a positive period [s]")
+        self.model = model
+        self.data = model.createData()
+        self.dt_s = float(dt_s)
+        self.mode = mode
+        self.n = model.nv - 6
+        self.mass_kg = float(pin.computeTotalMass(model))
+        h0 = np.zeros(6) if initial_momentum is None else initial_momentum
+        self._h0 = _vector("initial_momentum", h0, 6).copy()
+        self._h = self._h0.copy()
+        # Pinocchio buffers; the base stays at the identity (see the module docstring).
+        self._q_pin = pin.neutral(model)
+        self._v_pin = np.zeros(model.nv)
+        self._a_pin = np.zeros(model.nv)
+        # Sample k-1 and k: attitude (wxyz), base twist in base axes, joints.
+        self._quat_prev = np.zeros(4)
+        self._vb_prev = np.zeros(6)
+        self._vb = np.zeros(6)
+        self._ab = np.zeros(6)  # last base acceleration, base axes (acceleration form)
+        self._q_prev = np.zeros(self.n)
+        self._qd_prev = np.zeros(self.n)
+        self._com_b = np.zeros(3)  # system COM in the base frame [m]
+        self._com_i = np.zeros(3)  # system COM in the inertial frame [m]
+        self._quat_tmp = np.zeros(4)
+        self._w_sum = np.zeros(3)
+        self._rhs = np.zeros(6)
+        self._vec3 = np.zeros(3)
+        self.state = ServicerState(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3),
+                                   np.zeros(3), np.zeros(self.n), np.zeros(self.n))
+        self.reset(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+
+    # ------------------------------------------------------------------ set-up
+    def reset(self, base_pos_m: np.ndarray, base_quat_wxyz: np.ndarray,
+              q0_rad: np.ndarray | None = None, qd0_radps: np.ndarray | None = None,
+              momentum: np.ndarray | None = None) -> None:
+        """Put the base at a pose; the next ``step`` is the sample of this pose.
+
+        Args:
+            base_pos_m: satellite COM, inertial frame [m] (3,).
+            base_quat_wxyz: satellite attitude, wxyz (4,); normalized here.
+            q0_rad, qd0_radps: joints at the reset sample, if known: they make ``state``
+                (with its twist) valid before the first ``step``. That step is the same
+                sample and re-evaluates it with the joints it is given.
+            momentum: new system momentum (6,); None restores ``initial_momentum``.
+        """
+        quat = _vector("base_quat_wxyz", base_quat_wxyz, 4)
+        norm = np.linalg.norm(quat)
+        if abs(norm - 1.0) > 1e-3:
+            raise ValueError(f"base_quat_wxyz={base_quat_wxyz!r} is not a unit quaternion (norm {norm:.6g})")
+        self.state.base_pos_m[:] = _vector("base_pos_m", base_pos_m, 3)
+        self.state.base_quat_wxyz[:] = quat / norm
+        self.state.base_lin_vel_mps[:] = 0.0
+        self.state.base_ang_vel_radps[:] = 0.0
+        self._h[:] = self._h0 if momentum is None else _vector("momentum", momentum, 6)
+        self._has_momentum = bool(np.any(self._h))
+        self._ab[:] = 0.0
+        self._k = 0
+        if q0_rad is not None:
+            qd0 = np.zeros(self.n) if qd0_radps is None else qd0_radps
+            self._sample0(_vector("q0_rad", q0_rad, self.n), _vector("qd0_radps", qd0, self.n))
+
+    # ------------------------------------------------------------------- cycle
+    def step(self, q_rad: np.ndarray, qd_radps: np.ndarray) -> ServicerState:
+        """Take the joints measured at sample k; return the servicer state at sample k.
+
+        Args:
+            q_rad: LWR joint positions (n,) [rad].
+            qd_radps: LWR joint velocities (n,) [rad/s].
+
+        Returns:
+            ``state`` (overwritten in place): base pose and inertial-axes twist at the
+            instant of ``q_rad``, plus copies of q and qd.
+        """
+        if self._k == 0:
+            self._sample0(q_rad, qd_radps)
+        else:
+            st = self.state
+            self._quat_prev[:] = st.base_quat_wxyz
+            self._vb_prev[:] = self._vb
+            if self.mode == "momentum":
+                self._advance_momentum(q_rad, qd_radps)
+            else:
+                self._advance_acceleration(q_rad, qd_radps)
+            self._finish(q_rad, qd_radps)
+        self._k += 1
+        return self.state
+
+    def _sample0(self, q_rad: np.ndarray, qd_radps: np.ndarray) -> None:
+        # Both forms start from the momentum: it fixes the base twist at the first sample.
+        st = self.state
+        self._centroidal_map(q_rad)
+        self._twist_from_momentum(qd_radps, st.base_quat_wxyz)
+        mujoco.mju_rotVecQuat(self._vec3, self._com_b, st.base_quat_wxyz)
+        np.add(st.base_pos_m, self._vec3, out=self._com_i)
+        self._finish(q_rad, qd_radps)
+
+    def _centroidal_map(self, q_rad: np.ndarray) -> None:
+        """A_G (6 x nv, base axes, about the system COM) and the COM in the base frame."""
+        self._q_pin[7:] = q_rad
+        self._A = pin.computeCentroidalMap(self.model, self.data, self._q_pin)
+        self._com_b[:] = self.data.com[0]
+
+    def _twist_from_momentum(self, qd_radps: np.ndarray, quat_wxyz: np.ndarray) -> None:
+        """v_b (base axes) from A_G[:, :6] v_b = R^T h - A_G[:, 6:] qd, at attitude ``quat_wxyz``."""
+        A, rhs = self._A, self._rhs
+        if self._has_momentum:
+            mujoco.mju_negQuat(self._quat_tmp, quat_wxyz)  # inertial -> base
+            mujoco.mju_rotVecQuat(rhs[:3], self._h[:3], self._quat_tmp)
+            mujoco.mju_rotVecQuat(rhs[3:], self._h[3:], self._quat_tmp)
+        else:
+            rhs[:] = 0.0
+        rhs -= A[:, 6:] @ qd_radps
+        self._vb[:] = dgesv(A[:, :6], rhs)[2]
+
+    def _advance_momentum(self, q_rad: np.ndarray, qd_radps: np.ndarray) -> None:
+        st, dt = self.state, self.dt_s
+        quat = st.base_quat_wxyz
+        self._centroidal_map(q_rad)
+        if self._has_momentum:
+            # The twist depends on the attitude through R^T h: evaluate it at the
+            # Euler-predicted attitude, integrate, then re-evaluate it at the result so
+            # the returned state carries exactly h (Heun's scheme on SO(3)).
+            np.copyto(quat, self._quat_prev)
+            mujoco.mju_quatIntegrate(quat, self._vb_prev[3:], dt)
+            self._twist_from_momentum(qd_radps, quat)
+            self._integrate_attitude()
+            self._twist_from_momentum(qd_radps, quat)
+        else:
+            self._twist_from_momentum(qd_radps, quat)
+            self._integrate_attitude()
+        # The system COM drifts uniformly with the linear momentum; the base follows it.
+        if self._has_momentum:
+            self._com_i += (dt / self.mass_kg) * self._h[:3]
+        mujoco.mju_rotVecQuat(self._vec3, self._com_b, quat)
+        np.subtract(self._com_i, self._vec3, out=st.base_pos_m)
+
+    def _advance_acceleration(self, q_rad: np.ndarray, qd_radps: np.ndarray) -> None:
+        """eq. 1, first row: v_b' = -H_b^-1 (H_bm qdd + c_b), midpoint rule over the interval."""
+        st, dt = self.state, self.dt_s
+        qp, vp, ap = self._q_pin, self._v_pin, self._a_pin
+        np.add(self._q_prev, q_rad, out=qp[7:])
+        qp[7:] *= 0.5
+        np.add(self._qd_prev, qd_radps, out=vp[6:])
+        vp[6:] *= 0.5
+        np.multiply(self._ab, 0.5 * dt, out=vp[:6])
+        vp[:6] += self._vb_prev  # v_b at mid-interval, extrapolated with the last v_b'
+        np.subtract(qd_radps, self._qd_prev, out=ap[6:])
+        ap[6:] *= 1.0 / dt  # mean qdd over the interval: exactly what moves qd from k-1 to k
+        H = pin.crba(self.model, self.data, qp)
+        b = pin.rnea(self.model, self.data, qp, vp, ap)  # base rows: H_bm qdd + c_b (a_b = 0)
+        np.negative(dposv(H[:6, :6], b[:6])[1], out=self._ab)
+        np.multiply(self._ab, dt, out=self._vb)
+        self._vb += self._vb_prev
+        v_lin_prev = self._vec3
+        v_lin_prev[:] = st.base_lin_vel_mps
+        self._integrate_attitude()
+        mujoco.mju_rotVecQuat(st.base_lin_vel_mps, self._vb[:3], st.base_quat_wxyz)
+        v_lin_prev += st.base_lin_vel_mps
+        v_lin_prev *= 0.5 * dt
+        st.base_pos_m += v_lin_prev  # trapezoid on the inertial-axes velocity
+
+    def _integrate_attitude(self) -> None:
+        """R_k = R_{k-1} exp(dt/2 (w_{k-1} + w_k)), body rates."""
+        quat = self.state.base_quat_wxyz
+        np.copyto(quat, self._quat_prev)
+        np.add(self._vb_prev[3:], self._vb[3:], out=self._w_sum)
+        mujoco.mju_quatIntegrate(quat, self._w_sum, 0.5 * self.dt_s)
+        mujoco.mju_normalize4(quat)
+
+    def _finish(self, q_rad: np.ndarray, qd_radps: np.ndarray) -> None:
+        st = self.state
+        mujoco.mju_rotVecQuat(st.base_lin_vel_mps, self._vb[:3], st.base_quat_wxyz)
+        mujoco.mju_rotVecQuat(st.base_ang_vel_radps, self._vb[3:], st.base_quat_wxyz)
+        st.q_rad[:] = q_rad
+        st.qd_radps[:] = qd_radps
+        self._q_prev[:] = q_rad
+        self._qd_prev[:] = qd_radps
+
+    # ------------------------------------------------------- external wrench door
+    def apply_impulse(self, impulse: np.ndarray) -> None:
+        """Add an external impulse to the system momentum, from the last sample on.
+
+        For contact (not built yet): ``impulse`` = integral over the cycle of the measured
+        wrench, reduced to the system COM (``com_pos_m``; a force f at point p adds
+        (p - c) x f to the torque), inertial axes [N s, N m s] (6,). The joints do not
+        jump, so the base twist of the last sample jumps by A_G,b^-1 R^T impulse.
+        """
+        j = _vector("impulse", impulse, 6)
+        self._h += j
+        self._has_momentum = bool(np.any(self._h))
+        if self._k == 0:
+            return  # the first step computes its twist from the new momentum
+        self._centroidal_map(self._q_prev)
+        A = self._A
+        st = self.state
+        mujoco.mju_negQuat(self._quat_tmp, st.base_quat_wxyz)
+        rhs = np.zeros(6)
+        mujoco.mju_rotVecQuat(rhs[:3], j[:3], self._quat_tmp)
+        mujoco.mju_rotVecQuat(rhs[3:], j[3:], self._quat_tmp)
+        self._vb += dgesv(A[:, :6], rhs)[2]
+        self._finish(self._q_prev.copy(), self._qd_prev.copy())
+
+    # ---------------------------------------------------------------- read-outs
+    @property
+    def momentum(self) -> np.ndarray:
+        """The momentum the system should have: initial plus impulses (6,), a copy.
+
+        The momentum form holds the state to it exactly; the acceleration form drifts
+        from it by its integration error.
+        """
+        return self._h.copy()
+
+    @property
+    def com_pos_m(self) -> np.ndarray:
+        """System centre of mass at the last sample, inertial frame [m] (3,), a copy."""
+        st = self.state
+        self._q_pin[7:] = st.q_rad
+        com_b = pin.centerOfMass(self.model, self.data, self._q_pin)
+        out = np.zeros(3)
+        mujoco.mju_rotVecQuat(out, com_b, st.base_quat_wxyz)
+        return out + st.base_pos_m
+
+    def generalized_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The last sample in Pinocchio's coordinates: q = [p, quat xyzw, q_arm], v = [v_b, w_b, qd].
+
+        v_b, w_b are the base twist in base axes (Pinocchio's free-flyer convention). Copies.
+        """
+        st = self.state
+        w, x, y, z = st.base_quat_wxyz
+        q = np.concatenate([st.base_pos_m, (x, y, z, w), st.q_rad])
+        v = np.concatenate([self._vb, st.qd_radps])
+        return q, v

@@ -1,0 +1,92 @@
+"""Before a facility run: will the KUKA be able to follow the base motion the trajectory implies?
+
+The base motion is predicted kinematically from the free-floating model: the tool
+follows the reference exactly (resolved-rate motion with the generalized Jacobian J*,
+eq. 3-4, with a small pose-error feedback against drift), the system momentum stays at
+its initial value, and the base twist follows from it. Every ``check_every_s`` the
+implied flange pose goes through the KUKA's IK with its joint position and velocity
+limits; the first violation refuses the run with a message naming the joint, the limit
+and the time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from controllers.free_floating import FreeFloatingModel, ServicerState
+from controllers.pose_error import pose_error
+from facility.errors import SafetyStop
+
+__all__ = ["predict_base_motion", "check_kuka_feasibility", "BasePrediction"]
+
+
+@dataclass
+class BasePrediction:
+    t_s: np.ndarray
+    states: list[ServicerState]
+
+
+def predict_base_motion(model: FreeFloatingModel, trajectory, initial: ServicerState, duration_s: float,
+                        step_s: float = 0.005, initial_momentum=None) -> BasePrediction:
+    """Servicer states along the trajectory if the tool followed it exactly."""
+    h0 = np.zeros(6) if initial_momentum is None else np.asarray(initial_momentum, float)
+    pm, pd = model.model, model.data
+    model.set_state(initial)
+    q = model.q.copy()
+    v = np.zeros(pm.nv)
+    times = np.arange(0.0, duration_s + 0.5 * step_s, step_s)
+    states = []
+    gain = 0.2 / step_s  # closes 20 % of the pose error per step: no drift, no chatter
+    for t in times:
+        ref = trajectory(float(t))
+        state = _state_from_pin(pm, q, v)
+        model.update(state)
+        err = pose_error(model.ee_pos_m, model.ee_rot, ref.pos_m, ref.rot)
+        xdot = ref.twist - gain * err
+        # With momentum h0 the tool twist is J* qd + J_b v_b0, v_b0 the base twist at qd = 0.
+        A = pin.computeCentroidalMap(pm, pd, q)
+        vb0 = np.linalg.solve(A[:, :6], h0)
+        qd = np.linalg.lstsq(model.J_star, xdot - model.J_b @ vb0, rcond=None)[0]
+        v[6:] = qd
+        v[:6] = np.linalg.solve(A[:, :6], h0 - A[:, 6:] @ qd)
+        states.append(_state_from_pin(pm, q, v))
+        q = pin.integrate(pm, q, v * step_s)
+    return BasePrediction(times, states)
+
+
+def _state_from_pin(pm: pin.Model, q: np.ndarray, v: np.ndarray) -> ServicerState:
+    x, y, z, w = q[3:7]
+    quat = np.array([w, x, y, z])
+    rot = pin.Quaternion(w, x, y, z).normalized().matrix()
+    return ServicerState(q[:3].copy(), quat, rot @ v[:3], rot @ v[3:6], q[7:].copy(), v[6:].copy())
+
+
+def check_kuka_feasibility(plant, prediction: BasePrediction, check_every_s: float = 0.02) -> dict:
+    """IK along the predicted base motion; raise SafetyStop at the first violation.
+
+    Returns the predicted extremes (base displacement, rotation, KUKA joint ranges used).
+    """
+    ik, kin = plant.ik, plant.kin
+    q_warm = plant._q_kuka_home.copy()
+    q_prev = q_warm.copy()
+    stride = max(1, int(round(check_every_s / (prediction.t_s[1] - prediction.t_s[0])))) if len(prediction.t_s) > 1 else 1
+    q_min = q_warm.copy()
+    q_max = q_warm.copy()
+    for i in range(0, len(prediction.t_s), stride):
+        t = prediction.t_s[i]
+        try:
+            q = ik.solve(plant.flange_target(prediction.states[i]), q_warm)
+            kin.check_velocity(q_prev, q, check_every_s)
+        except SafetyStop as exc:
+            raise SafetyStop(f"feasibility check refused the run: at t={t:.2f} s the predicted base motion "
+                             f"needs the KUKA beyond a limit: {exc}") from None
+        q_warm, q_prev = q, q
+        np.minimum(q_min, q, out=q_min)
+        np.maximum(q_max, q, out=q_max)
+    base0 = prediction.states[0].base_pos_m
+    disp = max(float(np.linalg.norm(s.base_pos_m - base0)) for s in prediction.states)
+    return {"predicted_max_base_displacement_m": disp,
+            "kuka_q_min_deg": np.rad2deg(q_min).tolist(), "kuka_q_max_deg": np.rad2deg(q_max).tolist()}

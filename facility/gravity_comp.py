@@ -1,0 +1,33 @@
+"""Ground gravity compensation for the LWR on the facility.
+
+On orbit there is no gravity; on ground the LWR's links weigh, and the KUKA tilts the
+LWR base as the virtual satellite rotates. The facility (not the controller: it stays
+the flight software) adds g(q) computed with gravity expressed in the LWR base's
+*current* orientation in the lab.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+__all__ = ["GravityCompensation"]
+
+
+class GravityCompensation:
+    """g(q, R_lab_base): joint torques [Nm] that hold the rigid LWR against lab gravity.
+
+    Args:
+        lwr_model: fixed-base Pinocchio model of the LWR (``facility.models.pinocchio_lwr``).
+        gravity_lab_mps2: gravity vector in the lab frame [m/s^2].
+    """
+
+    def __init__(self, lwr_model: pin.Model, gravity_lab_mps2=(0.0, 0.0, -9.81)) -> None:
+        self.model = lwr_model
+        self.data = lwr_model.createData()
+        self.g_lab = np.asarray(gravity_lab_mps2, float)
+
+    def __call__(self, q_rad: np.ndarray, rot_lab_base: np.ndarray) -> np.ndarray:
+        """Gravity torques at link positions q with the base at orientation rot_lab_base (3x3)."""
+        self.model.gravity.linear = rot_lab_base.T @ self.g_lab
+        return pin.computeGeneralizedGravity(self.model, self.data, q_rad)

@@ -1,0 +1,265 @@
+"""The facility plant: the lab in MuJoCo, the virtual base, the KUKA following it (Fig. 8).
+
+Per 1 ms cycle (the loop calls the stages in this order):
+    sense      LWR link/motor encoders, joint torque sensors, KUKA encoders.
+    base_state the virtual satellite base, integrated from the measured q, qd
+               (facility.base_integrator); the controller sees it with q, qd.
+    actuate    controller torque + ground gravity compensation g(q, R_lab_base)
+               -> LWR joint torque loop (flexible) -> motor torques.
+    command    every KUKA period: virtual base pose -> flange pose in the lab ->
+               KUKA IK -> command interface (period, delay, interpolation);
+               every cycle: the KUKA joint servo tracks the delivered command.
+    step       mj_step of the lab.
+
+Inertial-to-lab mapping (documented in docs/architecture.md): at t = 0 the LWR base
+of the virtual servicer (satellite pose x mount) is mapped onto the LWR base in the lab
+with the KUKA at home, so T_lab_inertial = T_lab_lwrbase(0) T_inertial_lwrbase(0)^-1;
+from then on the KUKA must place the LWR base at T_lab_inertial T_inertial_lwrbase(t).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from controllers.free_floating import ServicerState, quat_wxyz_to_matrix
+from facility.base_integrator import VirtualBaseIntegrator
+from facility.errors import SafetyStop
+from facility.gravity_comp import GravityCompensation
+from facility.joint_torque_loop import JointTorqueLoop
+from facility.kuka_ik import KukaCommandInterface, KukaIK, KukaKinematics
+from facility.models import (
+    JOINT_NAMES,
+    KUKA_PREFIX,
+    LWR_BASE_BODY,
+    LWR_PREFIX,
+    MOTOR_NAMES,
+    N_JOINTS,
+    SPRING_NAMES,
+    JointParams,
+    MountPose,
+    SatelliteParams,
+    compile_spec,
+    lab_spec,
+    pinocchio_lwr,
+    pinocchio_servicer,
+)
+from facility.plants.base import Measurement, Plant
+
+__all__ = ["FacilityPlant", "KUKA_JOINTS"]
+
+KUKA_JOINTS = tuple(f"kuka_a{i}" for i in range(1, 7))
+
+
+def _se3(pos: np.ndarray, rot: np.ndarray) -> pin.SE3:
+    return pin.SE3(np.array(rot, dtype=float).reshape(3, 3), np.array(pos, dtype=float))
+
+
+class FacilityPlant(Plant):
+    """The emulated OOS-SIM facility, driven by the same loop and controller as orbit."""
+
+    name = "facility"
+
+    def __init__(self, satellite: SatelliteParams, mount: MountPose, joints: JointParams,
+                 q0_rad: np.ndarray, torque_loop: JointTorqueLoop | None, cfg, dt_s: float = 0.001) -> None:
+        self.joints = joints.kind
+        self.flexible = joints.kind == "flexible"
+        self.cfg = cfg
+        self.dt_s = dt_s
+        self.spec = lab_spec(joints)
+        self.spec.option.timestep = dt_s
+        self.model = compile_spec(self.spec)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        # --- LWR addresses
+        jid = [m.joint(LWR_PREFIX + n).id for n in JOINT_NAMES]
+        self._q_adr = np.array([m.jnt_qposadr[j] for j in jid])
+        self._v_adr = np.array([m.jnt_dofadr[j] for j in jid])
+        if self.flexible:
+            mid = [m.joint(LWR_PREFIX + n).id for n in MOTOR_NAMES]
+            self._th_adr = np.array([m.jnt_qposadr[j] for j in mid])
+            self._thd_adr = np.array([m.jnt_dofadr[j] for j in mid])
+            self._K = np.array([np.ravel(m.tendon_stiffness[m.tendon(LWR_PREFIX + n).id])[0] for n in SPRING_NAMES])
+            if torque_loop is None:
+                raise ValueError("flexible joints need a JointTorqueLoop")
+        self.torque_loop = torque_loop
+        self._lwr_act = np.array([m.actuator(LWR_PREFIX + n).id for n in MOTOR_NAMES])
+        self.tau_limit_Nm = m.actuator_ctrlrange[self._lwr_act, 1].copy()
+        self._lwr_base_id = m.body(LWR_PREFIX + LWR_BASE_BODY).id
+        # --- KUKA addresses
+        kid = [m.joint(KUKA_PREFIX + n).id for n in KUKA_JOINTS]
+        self._kq_adr = np.array([m.jnt_qposadr[j] for j in kid])
+        self._kv_adr = np.array([m.jnt_dofadr[j] for j in kid])
+        self._kuka_act = np.array([m.actuator(KUKA_PREFIX + n).id for n in KUKA_JOINTS])
+        self._kuka_tau_limit = m.actuator_ctrlrange[self._kuka_act, 1].copy()
+        self._flange_site = m.site(KUKA_PREFIX + "attachment_site").id
+        self._kuka_base_id = m.body(KUKA_PREFIX + "kuka_base").id
+        # --- facility computer
+        self.kin = KukaKinematics()
+        self.ik = KukaIK(self.kin)
+        self.cmd = KukaCommandInterface(period_cycles=cfg.kuka_period_cycles,
+                                        delay_periods=cfg.kuka_delay_periods,
+                                        interpolate=cfg.kuka_interpolate, n=6, dt_s=dt_s)
+        self.servicer_model = pinocchio_servicer(satellite, mount)
+        self.integrator = VirtualBaseIntegrator(self.servicer_model, dt_s, mode=cfg.base_integrator,
+                                                initial_momentum=np.asarray(cfg.initial_momentum))
+        self.gravity = GravityCompensation(pinocchio_lwr()) if cfg.gravity_compensation else None
+        w, x, y, z = mount.quat_wxyz
+        self.T_sat_mount = _se3(mount.pos_m, pin.Quaternion(w, x, y, z).normalized().matrix())
+        self.meas = Measurement(N_JOINTS)
+        self.kuka_q = np.zeros(6)
+        self.kuka_q_cmd = np.zeros(6)
+        self._tau_d = np.zeros(N_JOINTS)
+        self._servo_int = np.zeros(6)
+        self._state: ServicerState | None = None
+        self._q_kuka_home = self._kuka_home()
+        self.reset(q0_rad)
+
+    @classmethod
+    def from_scenario(cls, scn, satellite, mount, joints, q0_rad):
+        tl = scn.arm.torque_loop
+        loop = JointTorqueLoop(tl.kt, tl.dt_s, np.ones(N_JOINTS)) if joints.kind == "flexible" else None
+        plant = cls(satellite, mount, joints, q0_rad, loop, scn.facility, dt_s=scn.dt_s)
+        if loop is not None:
+            loop.limit_Nm = plant.tau_limit_Nm.copy()
+        return plant
+
+    def _kuka_home(self) -> np.ndarray:
+        if self.cfg.kuka_home_deg is not None:
+            return np.deg2rad(np.asarray(self.cfg.kuka_home_deg, float))
+        return self.kin.home_q.copy()
+
+    # ----------------------------------------------------------------- set-up
+    def reset(self, q0_rad: np.ndarray) -> None:
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self._kq_adr] = self._q_kuka_home
+        d.qpos[self._q_adr] = q0_rad
+        if self.flexible:
+            d.qpos[self._th_adr] = q0_rad
+        self._servo_gains()
+        # Start in static equilibrium: with gravity compensation on, the motors already
+        # hold the arm, and on flexible joints the springs are pre-loaded by g(q0).
+        mujoco.mj_forward(m, d)
+        rot0 = d.xmat[self._lwr_base_id].reshape(3, 3)
+        if self.flexible and self.gravity is not None:
+            d.qpos[self._th_adr] = q0_rad + self.gravity(q0_rad, rot0) / self._K
+            mujoco.mj_forward(m, d)
+        self.T_lab_kukabase = _se3(d.xpos[self._kuka_base_id], d.xmat[self._kuka_base_id])
+        T_lab_base0 = _se3(d.xpos[self._lwr_base_id], d.xmat[self._lwr_base_id])
+        T_lab_flange0 = _se3(d.site_xpos[self._flange_site], d.site_xmat[self._flange_site])
+        self.T_flange_lwrbase = T_lab_flange0.actInv(T_lab_base0)
+        # The virtual satellite starts at the inertial origin, axes aligned.
+        T_inertial_base0 = self.T_sat_mount
+        self.T_lab_inertial = T_lab_base0 * T_inertial_base0.inverse()
+        self.T_inertial_lab = self.T_lab_inertial.inverse()
+        self._T_lab_kukabase_inv = self.T_lab_kukabase.inverse()
+        self._T_mount_inv = self.T_sat_mount.inverse()
+        self._T_lwrbase_flange = self.T_flange_lwrbase.inverse()
+        self.integrator.reset(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), q0_rad, np.zeros(N_JOINTS))
+        self.cmd.reset(self._q_kuka_home)
+        self._q_warm = self._q_kuka_home.copy()
+        self._q_prev_cmd = self._q_kuka_home.copy()
+        self._servo_int[:] = 0.0
+
+    def _servo_gains(self) -> None:
+        """PD gains per KUKA axis from its inertia at home: kp = I w^2, kd = 2 zeta I w."""
+        m, d = self.model, self.data
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        inertia = np.array([M[a, a] for a in self._kv_adr])
+        sc = self.cfg.kuka_servo
+        w = 2.0 * np.pi * sc.bandwidth_hz
+        self._kp = inertia * w * w
+        self._kd = 2.0 * sc.damping_ratio * inertia * w
+        self._ki = self._kp / sc.integral_time_s
+
+    # ----------------------------------------------------------------- stages
+    def sense(self) -> Measurement:
+        d, meas = self.data, self.meas
+        meas.q_rad[:] = d.qpos[self._q_adr]
+        meas.qd_radps[:] = d.qvel[self._v_adr]
+        if self.flexible:
+            meas.theta_rad[:] = d.qpos[self._th_adr]
+            meas.thetad_radps[:] = d.qvel[self._thd_adr]
+            np.subtract(meas.theta_rad, meas.q_rad, out=meas.tau_sensor_Nm)
+            meas.tau_sensor_Nm *= self._K
+            np.subtract(meas.thetad_radps, meas.qd_radps, out=meas.tau_sensor_dot)
+            meas.tau_sensor_dot *= self._K
+        else:
+            meas.theta_rad[:] = meas.q_rad
+            meas.thetad_radps[:] = meas.qd_radps
+            meas.tau_sensor_Nm[:] = d.ctrl[self._lwr_act]
+        self.kuka_q[:] = d.qpos[self._kq_adr]
+        self._lab_base = self.lab_base_in_inertial()
+        return meas
+
+    def base_state(self, meas: Measurement, t_s: float) -> ServicerState:
+        self._state = self.integrator.step(meas.q_rad, meas.qd_radps)
+        return self._state
+
+    def actuate(self, tau_cmd_Nm: np.ndarray) -> None:
+        d, meas = self.data, self.meas
+        tau_d = self._tau_d
+        tau_d[:] = tau_cmd_Nm
+        if self.gravity is not None:
+            tau_d += self.gravity(meas.q_rad, d.xmat[self._lwr_base_id].reshape(3, 3))
+        if self.flexible:
+            d.ctrl[self._lwr_act] = self.torque_loop(tau_d, meas.tau_sensor_Nm, meas.tau_sensor_dot)
+        else:
+            d.ctrl[self._lwr_act] = np.clip(tau_d, -self.tau_limit_Nm, self.tau_limit_Nm)
+
+    def flange_target(self, state: ServicerState) -> pin.SE3:
+        """Where the KUKA flange must be (KUKA base frame) for the virtual base ``state``."""
+        T_inertial_sat = _se3(state.base_pos_m, quat_wxyz_to_matrix(state.base_quat_wxyz))
+        T_lab_lwrbase = self.T_lab_inertial * T_inertial_sat * self.T_sat_mount
+        return self._T_lab_kukabase_inv * T_lab_lwrbase * self._T_lwrbase_flange
+
+    def command(self, k: int) -> None:
+        if self.cmd.is_send_cycle(k):  # IK at the KUKA period
+            q_cmd = self.ik.solve(self.flange_target(self._state), self._q_warm)
+            self.kin.check_velocity(self._q_prev_cmd, q_cmd, self.cmd.period_cycles * self.dt_s)
+            self._q_prev_cmd[:] = q_cmd
+            self._q_warm[:] = q_cmd
+            self.cmd.push(k, q_cmd)
+        q_c, qd_c = self.cmd.current(k)
+        self.kuka_q_cmd[:] = q_c
+        d = self.data
+        err = q_c - d.qpos[self._kq_adr]
+        self._servo_int += err * self.dt_s
+        tau = (self._kp * err + self._kd * (qd_c - d.qvel[self._kv_adr]) + self._ki * self._servo_int
+               + d.qfrc_bias[self._kv_adr])
+        d.ctrl[self._kuka_act] = np.clip(tau, -self._kuka_tau_limit, self._kuka_tau_limit)
+
+    def step(self) -> None:
+        mujoco.mj_step(self.model, self.data)
+
+    # -------------------------------------------------------------- recording
+    def extra_channels(self) -> list[str]:
+        return ([f"kuka_q_{i}" for i in range(1, 7)] + [f"kuka_q_cmd_{i}" for i in range(1, 7)]
+                + [f"lab_base_pos_{a}" for a in "xyz"] + [f"lab_base_quat_{a}" for a in "wxyz"])
+
+    def lab_base_in_inertial(self) -> pin.SE3:
+        """The satellite pose implied by where the KUKA physically put the LWR base."""
+        d = self.data
+        T_lab_lwrbase = _se3(d.xpos[self._lwr_base_id], d.xmat[self._lwr_base_id])
+        return self.T_inertial_lab * T_lab_lwrbase * self._T_mount_inv
+
+    def record_extra(self, out: np.ndarray) -> None:
+        out[0:6] = self.kuka_q
+        out[6:12] = self.kuka_q_cmd
+        T = self._lab_base  # sampled in sense(), the same instant as the rest of the row
+        out[12:15] = T.translation
+        mujoco.mju_mat2Quat(out[15:19], T.rotation.ravel())
+
+    def summary_extra(self, trace: dict) -> dict:
+        from facility.summary import emulation_metrics
+
+        return {"emulation": emulation_metrics(trace), "kuka": {
+            "period_cycles": self.cfg.kuka_period_cycles, "delay_periods": self.cfg.kuka_delay_periods,
+            "interpolate": self.cfg.kuka_interpolate}}
+
+    def warnings(self) -> list[str]:
+        return [f"{mujoco.mjtWarning(i).name} x{w.number}" for i, w in enumerate(self.data.warning) if w.number > 0]
