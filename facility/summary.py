@@ -14,9 +14,16 @@ def _cols(trace: dict, prefix: str, names) -> np.ndarray:
 
 
 def quat_angle_deg(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
-    """Rotation angle between unit quaternions (rows, wxyz) [deg], short way."""
-    dot = np.abs(np.sum(qa * qb, axis=1))
-    return np.rad2deg(2.0 * np.arccos(np.clip(dot, 0.0, 1.0)))
+    """Rotation angle between unit quaternions (rows, wxyz) [deg], short way.
+
+    2 atan2(|vec(qa^-1 qb)|, |w(qa^-1 qb)|): unlike arccos of the dot product it keeps
+    full precision for tiny angles.
+    """
+    wa, va = qa[:, :1], qa[:, 1:]
+    wb, vb = qb[:, :1], qb[:, 1:]
+    w = wa[:, 0] * wb[:, 0] + np.sum(va * vb, axis=1)
+    v = wa * vb - wb * va - np.cross(va, vb)
+    return np.rad2deg(2.0 * np.arctan2(np.linalg.norm(v, axis=1), np.abs(w)))
 
 
 def _window_max(t: np.ndarray, x: np.ndarray, lo: float, hi: float) -> float | None:

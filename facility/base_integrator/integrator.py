@@ -25,7 +25,7 @@ Attitude, both forms: trapezoid on SO(3), R_k = R_{k-1} exp(dt/2 (w_{k-1} + w_k)
 rates). Fed the joints of the MuJoCo RK4 reference run (paper_sim_jt, 30 s, 1 ms), the
 momentum form reproduces its base pose to 2e-11 m / 1e-8 deg; forward Euler on SE(3)
 reads 1.6e-6 m / 5.2e-4 deg, Adams-Bashforth 2 7.6e-10 m / 2.1e-7 deg, and a pose one
-sample ahead of its joints 3.1e-6 m / 1.0e-3 deg. About 15-20 us per step.
+sample ahead of its joints 3.1e-6 m / 1.0e-3 deg.
 
 Frames and conventions, as ``controllers.free_floating``: base pose = satellite COM in
 the inertial frame, quaternion wxyz (satellite -> inertial); ``ServicerState`` twists in
@@ -69,6 +69,9 @@ class VirtualBaseIntegrator:
 
     The returned ``ServicerState`` is one preallocated object overwritten by every
     ``step``: copy what must outlive the cycle.
+
+    Cost per ``step`` (warm, this 2-core machine): momentum form 12 us with h = 0,
+    22 us with h != 0 (two twist solves); acceleration form 17 us.
     """
 
     def __init__(self, model: pin.Model, dt_s: float, mode: str = "momentum",
