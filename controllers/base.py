@@ -7,7 +7,7 @@ import abc
 import numpy as np
 
 from controllers.free_floating import FreeFloatingModel, ServicerState
-from controllers.pose_error import pose_error
+from controllers.kernels import pose_error_into
 from controllers.trajectory import Reference
 
 __all__ = ["Controller", "ControlOutput"]
@@ -42,18 +42,19 @@ class Controller(abc.ABC):
     def __call__(self, state: ServicerState, ref: Reference) -> ControlOutput:
         m = self.model.update(state)
         out = self.out
-        out.error[:] = pose_error(m.ee_pos_m, m.ee_rot, ref.pos_m, ref.rot)
+        pose_error_into(m.ee_pos_m, m.ee_rot, ref.pos_m, ref.rot, out.error)
         out.ee_pos_m[:] = m.ee_pos_m
         out.ee_rot[:] = m.ee_rot
-        out.tau_Nm[:] = self.torque(m, state, ref, out.error)
+        self.torque(m, state, ref, out.error, out.tau_Nm)
         return out
 
     @abc.abstractmethod
-    def torque(self, m: FreeFloatingModel, state: ServicerState, ref: Reference, dx: np.ndarray) -> np.ndarray:
-        """Joint torques [Nm] (n,) given the updated model and the pose error dx."""
+    def torque(self, m: FreeFloatingModel, state: ServicerState, ref: Reference, dx: np.ndarray,
+               tau_out: np.ndarray) -> None:
+        """Write the joint torques [Nm] (n,) for the updated model and pose error dx."""
 
     def null_space_torque(self, m: FreeFloatingModel, qd: np.ndarray) -> np.ndarray:
         """(I - J*^T J_bar^T) Gamma with Gamma = -D_n qd (eq. 8): joint damping that
-        produces no end-effector acceleration."""
+        produces no end-effector acceleration (readable form; the laws fuse it)."""
         gamma = -self.D_n * qd
         return gamma - m.J_star.T @ (m.J_bar.T @ gamma)

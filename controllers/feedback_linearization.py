@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from controllers.base import Controller
+from controllers.kernels import feedback_linearization_law
 from controllers.free_floating import FreeFloatingModel, ServicerState
 from controllers.trajectory import Reference
 
@@ -31,7 +32,8 @@ class FeedbackLinearizationController(Controller):
         self.K_d = np.asarray(kd, float)
         self.M_inv = 1.0 / np.asarray(mass, float)
 
-    def torque(self, m: FreeFloatingModel, state: ServicerState, ref: Reference, dx: np.ndarray) -> np.ndarray:
-        dxd = m.ee_twist - ref.twist
-        u = ref.accel - self.M_inv * (self.K_p * dx + self.K_d * dxd)
-        return m.J_star.T @ (m.Lambda @ (u - m.mu())) + self.null_space_torque(m, state.qd_radps)
+    def torque(self, m: FreeFloatingModel, state: ServicerState, ref: Reference, dx: np.ndarray,
+               tau_out: np.ndarray) -> None:
+        feedback_linearization_law(m.J_star, m.L_s, m.M, m.data.nle, m.J, m.drift_acceleration(),
+                                   m.ee_twist, ref.twist, ref.accel, dx, self.K_p, self.K_d,
+                                   self.M_inv, self.D_n, state.qd_radps, tau_out)

@@ -24,7 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg import cho_solve
+
+from controllers.kernels import load_servicer_state, reduce_free_floating
 
 __all__ = ["ServicerState", "FreeFloatingModel"]
 
@@ -83,56 +85,75 @@ class FreeFloatingModel:
         self.q = pin.neutral(model)
         self.v = np.zeros(model.nv)
         self._zeros_nv = np.zeros(model.nv)
+        nv, n = model.nv, self.n
+        self.M = np.zeros((nv, nv))
+        self.X = np.zeros((6, n))
+        self.J_star = np.zeros((6, n))
+        self.H_star = np.zeros((n, n))
+        self.C_star = np.zeros(n)
+        self.L_b = np.zeros((6, 6))  # Cholesky factor of H_b
+        self.L_s = np.zeros((n, n))  # Cholesky factor of H*
+        self.ee_pos_m = np.zeros(3)
+        self.ee_rot = np.eye(3)
+        self.ee_twist = np.zeros(6)
+        self.base_rot = np.eye(3)  # satellite -> inertial, from the last set_state
 
     # ------------------------------------------------------------------ state in
     def set_state(self, state: ServicerState) -> None:
         """Load a state (inertial-frame base twist) into Pinocchio coordinates."""
-        q, v = self.q, self.v
-        q[0:3] = state.base_pos_m
-        w, x, y, z = state.base_quat_wxyz
-        norm = np.sqrt(w * w + x * x + y * y + z * z)
-        q[3:7] = (x / norm, y / norm, z / norm, w / norm)  # Pinocchio stores xyzw
-        q[7:] = state.q_rad
-        rot = quat_wxyz_to_matrix(state.base_quat_wxyz)
-        v[0:3] = rot.T @ state.base_lin_vel_mps
-        v[3:6] = rot.T @ state.base_ang_vel_radps
-        v[6:] = state.qd_radps
+        load_servicer_state(state.base_pos_m, state.base_quat_wxyz, state.base_lin_vel_mps,
+                            state.base_ang_vel_radps, state.q_rad, state.qd_radps, self.q, self.v,
+                            self.base_rot)
 
     def update(self, state: ServicerState) -> "FreeFloatingModel":
         """Compute eq. 1-3 quantities at ``state``; returns self."""
         self.set_state(state)
         model, data = self.model, self.data
         pin.computeAllTerms(model, data, self.q, self.v)
-        pin.updateFramePlacement(model, data, self.ee_frame_id)
-        M = data.M
-        M = np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle only
-        self.M = M
-        self.H_b = M[:6, :6]
-        self.H_bm = M[:6, 6:]
-        self.H_m = M[6:, 6:]
-        self.c_b = data.nle[:6].copy()
-        self.c_m = data.nle[6:].copy()
+        oMf = pin.updateFramePlacement(model, data, self.ee_frame_id)
         J = pin.getFrameJacobian(model, data, self.ee_frame_id, _LWA)
-        self.J_b = J[:, :6]
-        self.J_m = J[:, 6:]
-        self._Hb_cho = cho_factor(self.H_b)
-        X = cho_solve(self._Hb_cho, self.H_bm)  # H_b^-1 H_bm, reused below
-        self.X = X
-        self.J_star = self.J_m - self.J_b @ X
-        self.H_star = self.H_m - self.H_bm.T @ X
-        self.C_star = self.c_m - X.T @ self.c_b
-        self._Hs_cho = cho_factor(self.H_star)
-        oMf = data.oMf[self.ee_frame_id]
-        self.ee_pos_m = oMf.translation.copy()
-        self.ee_rot = oMf.rotation.copy()
-        self.ee_twist = J @ self.v
+        self.J = J
+        reduce_free_floating(data.M, data.nle, J, self.M, self.X, self.J_star, self.H_star,
+                             self.C_star, self.L_b, self.L_s)
+        self.ee_pos_m[:] = oMf.translation
+        self.ee_rot[:] = oMf.rotation
+        np.dot(J, self.v, out=self.ee_twist)
         self._Lambda = None
         return self
+
+    # eq. 1 blocks, as views of the full mass matrix and bias vector (local base coordinates)
+    @property
+    def H_b(self) -> np.ndarray:
+        return self.M[:6, :6]
+
+    @property
+    def H_bm(self) -> np.ndarray:
+        return self.M[:6, 6:]
+
+    @property
+    def H_m(self) -> np.ndarray:
+        return self.M[6:, 6:]
+
+    @property
+    def c_b(self) -> np.ndarray:
+        return self.data.nle[:6]
+
+    @property
+    def c_m(self) -> np.ndarray:
+        return self.data.nle[6:]
+
+    @property
+    def J_b(self) -> np.ndarray:
+        return self.J[:, :6]
+
+    @property
+    def J_m(self) -> np.ndarray:
+        return self.J[:, 6:]
 
     # ------------------------------------------------------------- derived terms
     def H_star_inv(self, rhs: np.ndarray) -> np.ndarray:
         """H*^-1 rhs through the cached Cholesky factor."""
-        return cho_solve(self._Hs_cho, rhs)
+        return cho_solve((self.L_s, True), rhs)
 
     @property
     def Lambda(self) -> np.ndarray:
@@ -155,7 +176,7 @@ class FreeFloatingModel:
         With it, Lambda^-1 + Lambda_b^-1 = J M^-1 J^T, the whole system's end-effector
         mobility (block inverse of eq. 1's mass matrix).
         """
-        return np.linalg.inv(self.J_b @ cho_solve(self._Hb_cho, self.J_b.T))
+        return np.linalg.inv(self.J_b @ cho_solve((self.L_b, True), self.J_b.T))
 
     def null_space_projector_T(self) -> np.ndarray:
         """(I - J*^T J_bar^T), the torque null-space projector of eq. 8 (nxn)."""
@@ -172,6 +193,11 @@ class FreeFloatingModel:
         pin.forwardKinematics(model, data, self.q, self.v, a0)
         acc = pin.getFrameClassicalAcceleration(model, data, self.ee_frame_id, _LWA)
         return acc.vector.copy()
+
+    def drift_acceleration(self) -> np.ndarray:
+        """J' v: the tool's classical acceleration at zero generalized acceleration (6,)."""
+        pin.forwardKinematics(self.model, self.data, self.q, self.v, self._zeros_nv)
+        return pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id, _LWA).vector
 
     def ee_acceleration(self, tau: np.ndarray) -> np.ndarray:
         """End-effector classical acceleration for joint torques ``tau`` (forward dynamics)."""

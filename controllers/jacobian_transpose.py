@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from controllers.base import Controller
+from controllers.kernels import jacobian_transpose_law
 from controllers.free_floating import FreeFloatingModel, ServicerState
 from controllers.trajectory import Reference
 
@@ -31,7 +32,7 @@ class JacobianTransposeController(Controller):
         self.K_P = np.asarray(kp, float)
         self.K_D = np.asarray(kd, float)
 
-    def torque(self, m: FreeFloatingModel, state: ServicerState, ref: Reference, dx: np.ndarray) -> np.ndarray:
-        dxd = m.ee_twist - ref.twist
-        force = -(self.K_P * dx + self.K_D * dxd)
-        return m.J_star.T @ force + self.null_space_torque(m, state.qd_radps)
+    def torque(self, m: FreeFloatingModel, state: ServicerState, ref: Reference, dx: np.ndarray,
+               tau_out: np.ndarray) -> None:
+        jacobian_transpose_law(m.J_star, m.L_s, m.ee_twist, ref.twist, dx, self.K_P, self.K_D,
+                               self.D_n, state.qd_radps, tau_out)

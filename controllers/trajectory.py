@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from controllers.kernels import min_jerk_segment_into
+
 __all__ = ["Reference", "Waypoint", "MinimumJerkTrajectory", "euler321_to_matrix"]
 
 
@@ -54,15 +56,6 @@ def euler321_to_matrix(psi: float, theta: float, phi: float) -> np.ndarray:
     return rz @ ry @ rx
 
 
-def _min_jerk(tau: float) -> tuple[float, float, float]:
-    """s, ds/dtau, d2s/dtau2 of 10 tau^3 - 15 tau^4 + 6 tau^5 on [0, 1]."""
-    t2 = tau * tau
-    s = t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2)
-    ds = 30.0 * t2 * (1.0 - 2.0 * tau + t2)
-    dds = 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * t2)
-    return s, ds, dds
-
-
 class MinimumJerkTrajectory:
     """Rest-to-rest minimum-jerk segments between waypoints.
 
@@ -84,24 +77,30 @@ class MinimumJerkTrajectory:
         self._axis = [pin.log3(a.T @ b) for a, b in zip(self._rot, self._rot[1:])]
         if not waypoints:
             self._pos, self._rot = [np.asarray(start_pos_m, float)], [np.asarray(start_rot, float)]
+        self._dp = [b - a for a, b in zip(self._pos, self._pos[1:])]
+        self._out = Reference(np.zeros(3), np.eye(3), np.zeros(6), np.zeros(6))
 
     def __call__(self, t_s: float) -> Reference:
-        zero6 = np.zeros(6)
-        if len(self._t) < 2 or t_s <= self._t[0]:
-            return Reference(self._pos[0].copy(), self._rot[0].copy(), zero6, zero6.copy())
-        if t_s >= self._t[-1]:
-            return Reference(self._pos[-1].copy(), self._rot[-1].copy(), zero6, zero6.copy())
-        k = int(np.searchsorted(self._t, t_s, side="right")) - 1
-        t0, t1 = self._t[k], self._t[k + 1]
-        dur = t1 - t0
-        s, ds, dds = _min_jerk((t_s - t0) / dur)
-        ds /= dur
-        dds /= dur * dur
-        dp = self._pos[k + 1] - self._pos[k]
-        r0, axis = self._rot[k], self._axis[k]
-        twist = np.empty(6)
-        accel = np.empty(6)
-        twist[:3], accel[:3] = dp * ds, dp * dds
-        axis_world = r0 @ axis  # exp(s axis) turns about a fixed axis: w = R0 axis s'
-        twist[3:], accel[3:] = axis_world * ds, axis_world * dds
-        return Reference(self._pos[k] + dp * s, r0 @ pin.exp3(axis * s), twist, accel)
+        """The reference at t_s, as a new object."""
+        ref = self.sample(t_s)
+        return Reference(ref.pos_m.copy(), ref.rot.copy(), ref.twist.copy(), ref.accel.copy())
+
+    def sample(self, t_s: float) -> Reference:
+        """The reference at t_s, written into one reused object (the 1 ms loop's path).
+
+        The returned arrays are overwritten by the next call: copy what must outlive it.
+        """
+        out = self._out
+        t = self._t
+        if len(t) < 2 or t_s <= t[0] or t_s >= t[-1]:
+            k = 0 if (len(t) < 2 or t_s <= t[0]) else -1
+            out.pos_m[:] = self._pos[k]
+            out.rot[:] = self._rot[k]
+            out.twist[:] = 0.0
+            out.accel[:] = 0.0
+            return out
+        k = int(np.searchsorted(t, t_s, side="right")) - 1
+        dur = t[k + 1] - t[k]
+        min_jerk_segment_into((t_s - t[k]) / dur, dur, self._pos[k], self._dp[k],
+                              self._rot[k], self._axis[k], out.pos_m, out.rot, out.twist, out.accel)
+        return out

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from facility.kernels import torque_loop_into
+
 __all__ = ["JointTorqueLoop"]
 
 
@@ -36,10 +38,5 @@ class JointTorqueLoop:
 
     def __call__(self, tau_d: np.ndarray, tau_s: np.ndarray, tau_s_dot: np.ndarray) -> np.ndarray:
         """Motor torque [Nm] for desired link torque tau_d and sensor torque tau_s."""
-        tau_m = self.tau_m
-        np.subtract(tau_d, tau_s, out=tau_m)
-        tau_m *= self.kt
-        tau_m += tau_d
-        tau_m -= self.dt_s * tau_s_dot
-        np.clip(tau_m, -self.limit_Nm, self.limit_Nm, out=tau_m)
-        return tau_m
+        torque_loop_into(tau_d, tau_s, tau_s_dot, self.kt, self.dt_s, self.limit_Nm, self.tau_m)
+        return self.tau_m

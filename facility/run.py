@@ -111,7 +111,8 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
 def summarize(scn: Scenario, setup, trace: dict, res) -> dict:
     plant = setup.plant
     wps = scn.trajectory.waypoints
-    move = (wps[0].t_s, wps[-1].t_s)
+    # A run shorter than its trajectory (a quick look) is summarized over what it covers.
+    move = (min(wps[0].t_s, scn.duration_s), min(wps[-1].t_s, scn.duration_s))
     steady = (min(wps[-1].t_s + scn.metrics.settle_s, scn.duration_s), scn.duration_s)
     summary = {
         "scenario": scn.name,

@@ -221,13 +221,6 @@ class Scenario(_Strict):
     facility: FacilityCfg = FacilityCfg()
     metrics: MetricsCfg = MetricsCfg()
 
-    @model_validator(mode="after")
-    def _fits(self):
-        last = self.trajectory.waypoints[-1].t_s
-        if last > self.duration_s:
-            raise ValueError(f"the last waypoint (t_s={last}) is after duration_s={self.duration_s}")
-        return self
-
 
 # ---------------------------------------------------------------- YAML loading
 class _LineLoader(yaml.SafeLoader):
@@ -265,47 +258,70 @@ def _parse(text: str, source: str) -> tuple[dict, dict]:
     return data, _compose_lines(node)
 
 
-def _merge(base: dict, over: dict) -> dict:
+# Blocks a child file replaces whole instead of merging: a different controller type
+# has different fields, so merging two controller blocks would mix them.
+_REPLACED_WHOLE = {("controller",)}
+
+
+def _merge(base: dict, over: dict, path: tuple = ()) -> dict:
     out = dict(base)
     for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict) and key != "controller":
-            out[key] = _merge(out[key], value)
+        if isinstance(value, dict) and isinstance(out.get(key), dict) and path + (key,) not in _REPLACED_WHOLE:
+            out[key] = _merge(out[key], value, path + (key,))
         else:
             out[key] = value
     return out
 
 
-def _line_for(lines: dict, loc: tuple) -> int:
-    loc = tuple(loc)
-    while loc and loc not in lines:
-        loc = loc[:-1]
-    return lines.get(loc, 1)
+def _replaced_paths(base: dict, over: dict, path: tuple = ()):
+    """Field paths where ``over`` replaces (rather than merges into) ``base``."""
+    for key, value in over.items():
+        sub = path + (key,)
+        if isinstance(value, dict) and isinstance(base.get(key), dict) and sub not in _REPLACED_WHOLE:
+            yield from _replaced_paths(base[key], value, sub)
+        else:
+            yield sub
+
+
+def _resolve(text: str, source: str, base_dir: Path, seen: tuple) -> tuple[dict, dict]:
+    """Parse a scenario file and its ``extends`` chain.
+
+    Returns the merged data and, for every field path, the (file, line) that set it.
+    """
+    data, lines = _parse(text, source)
+    located = {k: (source, v) for k, v in lines.items()}
+    if "extends" not in data:
+        return data, located
+    parent_name = data.pop("extends")
+    line = lines.get(("extends",), 1)
+    if not isinstance(parent_name, str):
+        raise ScenarioError(f"{source}:{line}: extends: expected a file name, got {parent_name!r}")
+    parent = base_dir / parent_name
+    if parent.resolve() in seen:
+        raise ScenarioError(f"{source}:{line}: extends: {parent_name} forms a cycle")
+    try:
+        parent_text = _read(parent)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{source}:{line}: extends: {exc}") from None
+    base_data, base_located = _resolve(parent_text, str(parent), parent.parent, seen + (parent.resolve(),))
+    replaced = list(_replaced_paths(base_data, data))
+    # A replaced block's fields come from the child only: errors must point there.
+    base_located = {k: v for k, v in base_located.items()
+                    if not any(k[:len(r)] == r for r in replaced)}
+    base_located.update(located)
+    return _merge(base_data, data), base_located
 
 
 def scenario_from_text(text: str, source: str = "<scenario>", base_dir: Path | None = None,
                        overrides: dict | None = None, _seen: tuple = ()) -> Scenario:
     """Validate scenario text; raise ScenarioError listing every problem, one per line."""
-    data, lines = _parse(text, source)
-    origin = {k: source for k in data}
-    if "extends" in data:
-        parent_name = data.pop("extends")
-        if not isinstance(parent_name, str):
-            raise ScenarioError(f"{source}:{lines.get(('extends',), 1)}: extends: expected a file name")
-        parent = (base_dir or Path(".")) / parent_name
-        if parent.resolve() in _seen:
-            raise ScenarioError(f"{source}:{lines.get(('extends',), 1)}: extends: {parent_name} extends itself")
-        base_data, base_lines, base_source = _load_raw(parent, _seen + (parent.resolve(),))
-        merged = _merge(base_data, data)
-        # Fields that come from the base file point at the base file's lines.
-        all_lines = {k: (base_source, v) for k, v in base_lines.items()}
-        all_lines.update({k: (source, v) for k, v in lines.items()})
-        data = merged
-    else:
-        all_lines = {k: (source, v) for k, v in lines.items()}
+    data, all_lines = _resolve(text, source, base_dir or Path("."), _seen)
     if overrides:
         for dotted, value in overrides.items():
             _set_dotted(data, dotted, value)
-            all_lines[tuple(_split_dotted(dotted))] = ("--set " + dotted, 0)
+            path = tuple(_split_dotted(dotted))
+            all_lines = {k: v for k, v in all_lines.items() if k[:len(path)] != path}
+            all_lines[path] = ("--set " + dotted, 0)
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
@@ -358,21 +374,6 @@ def _set_dotted(data: dict, dotted: str, value: Any) -> None:
         node[last] = value
     else:
         raise ScenarioError(f"--set {dotted}: cannot set {last!r} here")
-
-
-def _load_raw(path: Path, seen: tuple = ()) -> tuple[dict, dict, str]:
-    text = _read(path)
-    data, lines = _parse(text, str(path))
-    if "extends" in data:
-        parent_name = data.pop("extends")
-        parent = path.parent / str(parent_name)
-        if parent.resolve() in seen:
-            raise ScenarioError(f"{path}:{lines.get(('extends',), 1)}: extends: {parent_name} forms a cycle")
-        base_data, base_lines, base_source = _load_raw(parent, seen + (parent.resolve(),))
-        merged_lines = {k: v for k, v in base_lines.items()}
-        merged_lines.update(lines)
-        return _merge(base_data, data), merged_lines, str(path)
-    return data, lines, str(path)
 
 
 def _read(path: Path) -> str:

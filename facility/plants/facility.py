@@ -45,6 +45,7 @@ from facility.models import (
     pinocchio_lwr,
     pinocchio_servicer,
 )
+from facility.kernels import as_index, pose_chain_into, servo_into
 from facility.plants.base import Measurement, Plant
 
 __all__ = ["FacilityPlant", "KUKA_JOINTS"]
@@ -74,24 +75,24 @@ class FacilityPlant(Plant):
         m = self.model
         # --- LWR addresses
         jid = [m.joint(LWR_PREFIX + n).id for n in JOINT_NAMES]
-        self._q_adr = np.array([m.jnt_qposadr[j] for j in jid])
-        self._v_adr = np.array([m.jnt_dofadr[j] for j in jid])
+        self._q_adr = as_index([m.jnt_qposadr[j] for j in jid])
+        self._v_adr = as_index([m.jnt_dofadr[j] for j in jid])
         if self.flexible:
             mid = [m.joint(LWR_PREFIX + n).id for n in MOTOR_NAMES]
-            self._th_adr = np.array([m.jnt_qposadr[j] for j in mid])
-            self._thd_adr = np.array([m.jnt_dofadr[j] for j in mid])
+            self._th_adr = as_index([m.jnt_qposadr[j] for j in mid])
+            self._thd_adr = as_index([m.jnt_dofadr[j] for j in mid])
             self._K = np.array([np.ravel(m.tendon_stiffness[m.tendon(LWR_PREFIX + n).id])[0] for n in SPRING_NAMES])
             if torque_loop is None:
                 raise ValueError("flexible joints need a JointTorqueLoop")
         self.torque_loop = torque_loop
-        self._lwr_act = np.array([m.actuator(LWR_PREFIX + n).id for n in MOTOR_NAMES])
+        self._lwr_act = as_index([m.actuator(LWR_PREFIX + n).id for n in MOTOR_NAMES])
         self.tau_limit_Nm = m.actuator_ctrlrange[self._lwr_act, 1].copy()
         self._lwr_base_id = m.body(LWR_PREFIX + LWR_BASE_BODY).id
         # --- KUKA addresses
         kid = [m.joint(KUKA_PREFIX + n).id for n in KUKA_JOINTS]
-        self._kq_adr = np.array([m.jnt_qposadr[j] for j in kid])
-        self._kv_adr = np.array([m.jnt_dofadr[j] for j in kid])
-        self._kuka_act = np.array([m.actuator(KUKA_PREFIX + n).id for n in KUKA_JOINTS])
+        self._kq_adr = as_index([m.jnt_qposadr[j] for j in kid])
+        self._kv_adr = as_index([m.jnt_dofadr[j] for j in kid])
+        self._kuka_act = as_index([m.actuator(KUKA_PREFIX + n).id for n in KUKA_JOINTS])
         self._kuka_tau_limit = m.actuator_ctrlrange[self._kuka_act, 1].copy()
         self._flange_site = m.site(KUKA_PREFIX + "attachment_site").id
         self._kuka_base_id = m.body(KUKA_PREFIX + "kuka_base").id
@@ -112,6 +113,9 @@ class FacilityPlant(Plant):
         self.kuka_q_cmd = np.zeros(6)
         self._tau_d = np.zeros(N_JOINTS)
         self._servo_int = np.zeros(6)
+        self._kuka_tau = np.zeros(6)
+        self._lab_pos = np.zeros(3)
+        self._lab_rot = np.eye(3)
         self._state: ServicerState | None = None
         self._q_kuka_home = self._kuka_home()
         self.reset(q0_rad)
@@ -156,6 +160,8 @@ class FacilityPlant(Plant):
         self.T_inertial_lab = self.T_lab_inertial.inverse()
         self._T_lab_kukabase_inv = self.T_lab_kukabase.inverse()
         self._T_mount_inv = self.T_sat_mount.inverse()
+        self._R_il, self._p_il = self.T_inertial_lab.rotation.copy(), self.T_inertial_lab.translation.copy()
+        self._R_mi, self._p_mi = self._T_mount_inv.rotation.copy(), self._T_mount_inv.translation.copy()
         self._T_lwrbase_flange = self.T_flange_lwrbase.inverse()
         self.integrator.reset(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), q0_rad, np.zeros(N_JOINTS))
         self.cmd.reset(self._q_kuka_home)
@@ -169,7 +175,7 @@ class FacilityPlant(Plant):
         mujoco.mj_forward(m, d)
         M = np.zeros((m.nv, m.nv))
         mujoco.mj_fullM(m, d, M)
-        inertia = np.array([M[a, a] for a in self._kv_adr])
+        inertia = np.diag(M)[self._kv_adr].copy()
         sc = self.cfg.kuka_servo
         w = 2.0 * np.pi * sc.bandwidth_hz
         self._kp = inertia * w * w
@@ -193,7 +199,9 @@ class FacilityPlant(Plant):
             meas.thetad_radps[:] = meas.qd_radps
             meas.tau_sensor_Nm[:] = d.ctrl[self._lwr_act]
         self.kuka_q[:] = d.qpos[self._kq_adr]
-        self._lab_base = self.lab_base_in_inertial()
+        # The satellite pose implied by the LWR base in the lab, sampled with the sensors.
+        pose_chain_into(self._R_il, self._p_il, d.xpos[self._lwr_base_id], d.xmat[self._lwr_base_id],
+                        self._R_mi, self._p_mi, self._lab_pos, self._lab_rot)
         return meas
 
     def base_state(self, meas: Measurement, t_s: float) -> ServicerState:
@@ -227,11 +235,11 @@ class FacilityPlant(Plant):
         q_c, qd_c = self.cmd.current(k)
         self.kuka_q_cmd[:] = q_c
         d = self.data
-        err = q_c - d.qpos[self._kq_adr]
-        self._servo_int += err * self.dt_s
-        tau = (self._kp * err + self._kd * (qd_c - d.qvel[self._kv_adr]) + self._ki * self._servo_int
-               + d.qfrc_bias[self._kv_adr])
-        d.ctrl[self._kuka_act] = np.clip(tau, -self._kuka_tau_limit, self._kuka_tau_limit)
+        # The KUKA's own model-based feed-forward (gravity and Coriolis of robot + payload).
+        servo_into(q_c, qd_c, d.qpos[self._kq_adr], d.qvel[self._kv_adr], d.qfrc_bias[self._kv_adr],
+                   self._kp, self._kd, self._ki, self._servo_int, self.dt_s, self._kuka_tau_limit,
+                   self._kuka_tau)
+        d.ctrl[self._kuka_act] = self._kuka_tau
 
     def step(self) -> None:
         mujoco.mj_step(self.model, self.data)
@@ -250,9 +258,8 @@ class FacilityPlant(Plant):
     def record_extra(self, out: np.ndarray) -> None:
         out[0:6] = self.kuka_q
         out[6:12] = self.kuka_q_cmd
-        T = self._lab_base  # sampled in sense(), the same instant as the rest of the row
-        out[12:15] = T.translation
-        mujoco.mju_mat2Quat(out[15:19], T.rotation.ravel())
+        out[12:15] = self._lab_pos  # sampled in sense(), the same instant as the row
+        mujoco.mju_mat2Quat(out[15:19], self._lab_rot.ravel())
 
     def summary_extra(self, trace: dict) -> dict:
         from facility.summary import emulation_metrics

@@ -20,6 +20,7 @@ from facility.models import (
     compile_spec,
     servicer_spec,
 )
+from facility.kernels import as_index
 from facility.plants.base import Measurement, Plant
 
 __all__ = ["ReferencePlant"]
@@ -51,13 +52,13 @@ class ReferencePlant(Plant):
         self.data = mujoco.MjData(self.model)
         m = self.model
         jid = [m.joint(LWR_PREFIX + n).id for n in JOINT_NAMES]
-        self._q_adr = np.array([m.jnt_qposadr[j] for j in jid])
-        self._v_adr = np.array([m.jnt_dofadr[j] for j in jid])
+        self._q_adr = as_index([m.jnt_qposadr[j] for j in jid])
+        self._v_adr = as_index([m.jnt_dofadr[j] for j in jid])
         self.flexible = joints.kind == "flexible"
         if self.flexible:
             mid = [m.joint(LWR_PREFIX + n).id for n in MOTOR_NAMES]
-            self._th_adr = np.array([m.jnt_qposadr[j] for j in mid])
-            self._thd_adr = np.array([m.jnt_dofadr[j] for j in mid])
+            self._th_adr = as_index([m.jnt_qposadr[j] for j in mid])
+            self._thd_adr = as_index([m.jnt_dofadr[j] for j in mid])
             self._K = np.array([np.ravel(m.tendon_stiffness[m.tendon(LWR_PREFIX + n).id])[0] for n in SPRING_NAMES])
             self._D = np.array([np.ravel(m.tendon_damping[m.tendon(LWR_PREFIX + n).id])[0] for n in SPRING_NAMES])
             if torque_loop is None:

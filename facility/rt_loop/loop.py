@@ -15,7 +15,10 @@ from facility.trace import TraceRecorder
 
 __all__ = ["run_loop", "LoopResult", "STAGES"]
 
-STAGES = ("sensors", "base", "controller", "actuate", "command", "step", "record")
+# Stage names of one cycle (benchmarks print them). "base_integrator" reads MuJoCo's base
+# on the reference plant; "gravity_torque_loop" and "kuka_ik_servo" are the facility's.
+STAGES = ("sensors", "base_integrator", "controller", "gravity_torque_loop", "kuka_ik_servo",
+          "mujoco_step", "recording", "viewer")
 
 
 @dataclass
@@ -52,6 +55,7 @@ def run_loop(plant: Plant, controller: Controller, trajectory, steps: int, dt_s:
     perf = time.perf_counter_ns
     status = "ok"
     k = 0
+    reference_at = getattr(trajectory, "sample", trajectory)  # the allocation-free path if there is one
     gc_was_enabled = gc.isenabled()
     gc.disable()  # a collector pass inside the loop stalls it for milliseconds
     clock.start()
@@ -65,7 +69,7 @@ def run_loop(plant: Plant, controller: Controller, trajectory, steps: int, dt_s:
             t1 = perf()
             state = plant.base_state(meas, t_s)
             t2 = perf()
-            ref = trajectory(t_s)
+            ref = reference_at(t_s)
             out = controller(state, ref)
             t3 = perf()
             plant.actuate(out.tau_Nm)
@@ -100,8 +104,12 @@ def run_loop(plant: Plant, controller: Controller, trajectory, steps: int, dt_s:
                 c += n_extra
             t7 = perf()
             row[c] = (t7 - t0) * 1e-3
+            t8 = t7
+            if on_block is not None and (k + 1) % recorder.flush_rows == 0:
+                on_block(k + 1)
+                t8 = perf()
             if profile:
-                stage_ns[k] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6)
+                stage_ns[k] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6, t8 - t7)
             if not np.isfinite(out.tau_Nm).all() or not np.isfinite(meas.q_rad).all():
                 status = f"diverged: non-finite state or torque at t={t_s:.3f} s"
                 k += 1
@@ -110,8 +118,6 @@ def run_loop(plant: Plant, controller: Controller, trajectory, steps: int, dt_s:
                 status = stop.reason
                 k += 1
                 break
-            if on_block is not None and (k + 1) % recorder.flush_rows == 0:
-                on_block(k + 1)
         else:
             k = steps
     except Exception as exc:  # noqa: BLE001 - a fault ends the run, the trace is kept

@@ -1,0 +1,122 @@
+"""Per-stage cost of the 1 ms cycle, against the floor of the library calls it cannot avoid.
+
+Runs paper_hil_jt (facility) and paper_sim_jt (reference) unpaced with stage profiling,
+recording on and the viewer in the chosen mode, and prints per stage the median and
+p99 [us], the total, the real-time factor, and, measured in the same process, the floor:
+mj_step of the plant's scene plus the Pinocchio calls the cycle needs (controller terms,
+base integrator's centroidal map, facility gravity term), each timed bare in a tight loop.
+
+    python benchmarks/bench_cycle.py [--seconds 10] [--viewer save|none] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from facility.rt_loop.loop import STAGES  # noqa: E402
+from facility.run import run_scenario  # noqa: E402
+from facility.scenario import load_scenario  # noqa: E402
+
+
+def _bare(fn, n: int = 5000) -> np.ndarray:
+    out = np.empty(n)
+    for i in range(n):
+        t0 = time.perf_counter_ns()
+        fn()
+        out[i] = time.perf_counter_ns() - t0
+    return out / 1e3
+
+
+def floor_us(plant, controller_model) -> dict[str, float]:
+    """Median cost [us] of each unavoidable library call, measured bare."""
+    m, d = plant.model, plant.data
+    d_copy = mujoco.MjData(m)
+    d_copy.qpos[:] = d.qpos
+    d_copy.qvel[:] = d.qvel
+    calls = {"mj_step": lambda: mujoco.mj_step(m, d_copy)}
+    pm, pd = controller_model.model, controller_model.data
+    q, v = controller_model.q.copy(), controller_model.v.copy()
+    fid = controller_model.ee_frame_id
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+    def controller_terms():
+        pin.computeAllTerms(pm, pd, q, v)
+        pin.updateFramePlacement(pm, pd, fid)
+        pin.getFrameJacobian(pm, pd, fid, lwa)
+
+    calls["pinocchio_controller_terms"] = controller_terms
+    if plant.name == "facility":
+        im, idata = plant.integrator.model, plant.integrator.data
+        calls["pinocchio_centroidal_map"] = lambda: pin.computeCentroidalMap(im, idata, q)
+        gm, gd = plant.gravity.model, plant.gravity.data
+        qa = q[7:].copy()
+        calls["pinocchio_gravity"] = lambda: pin.computeGeneralizedGravity(gm, gd, qa)
+    return {name: float(np.median(_bare(fn))) for name, fn in calls.items()}
+
+
+def bench(path: Path, seconds: float, viewer: str) -> dict:
+    from facility.build import build
+
+    scn = load_scenario(path).model_copy(update={"duration_s": seconds})
+    with tempfile.TemporaryDirectory() as tmp:
+        kwargs = {"viewer_mode": viewer} if viewer != "none" else {}
+        try:
+            summary = run_scenario(scn, Path(tmp), profile=True, handle_sigint=False, **kwargs)
+        except TypeError:  # a run_scenario without viewers
+            summary = run_scenario(scn, Path(tmp), profile=True, handle_sigint=False)
+    st = summary["_stage_ns"] / 1e3
+    setup = build(scn)
+    setup.controller(setup.plant.base_state(setup.plant.sense(), 0.0), setup.trajectory(0.0))
+    return {"summary": summary, "stages": st, "floor": floor_us(setup.plant, setup.model)}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run")
+    ap.add_argument("--viewer", default="save", choices=["save", "none"])
+    ap.add_argument("--repeat", type=int, default=3, help="runs per scenario (median of medians)")
+    args = ap.parse_args()
+    print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()}, mujoco {mujoco.__version__}, pin {pin.__version__}")
+    print(f"each run: {args.seconds:g} s simulated at 1 kHz, recording on, viewer {args.viewer}; "
+          f"{args.repeat} runs per scenario\n")
+    for name in ("paper_hil_jt", "paper_sim_jt"):
+        runs = [bench(ROOT / "scenarios" / f"{name}.yaml", args.seconds, args.viewer) for _ in range(args.repeat)]
+        stages = np.concatenate([r["stages"] for r in runs])
+        totals = [np.median(r["stages"].sum(axis=1)) for r in runs]
+        rtfs = [r["summary"]["timing"]["real_time_factor"] for r in runs]
+        floor = {k: float(np.median([r["floor"][k] for r in runs])) for k in runs[0]["floor"]}
+        floor_total = sum(floor.values())
+        total = float(np.median(totals))
+        print(f"== {name} ({runs[0]['summary']['plant']} plant, {runs[0]['summary']['joints']} joints)")
+        print(f"  {'stage':<22}{'p50 us':>9}{'p99 us':>9}")
+        for i, stage in enumerate(STAGES):
+            col = stages[:, i]
+            print(f"  {stage:<22}{np.percentile(col, 50):9.1f}{np.percentile(col, 99):9.1f}")
+        print(f"  {'total (median of runs)':<22}{total:9.1f}{np.percentile(stages.sum(axis=1), 99):9.1f}"
+              f"   spread of run medians {min(totals):.1f}-{max(totals):.1f} us")
+        print(f"  real-time factor        {np.median(rtfs):.1f} (runs {min(rtfs):.1f}-{max(rtfs):.1f}; "
+              "includes start-up-free loop only)")
+        print("  floor (bare library calls, medians):")
+        for k, v in floor.items():
+            print(f"    {k:<30}{v:7.1f} us")
+        print(f"    {'floor total':<30}{floor_total:7.1f} us")
+        print(f"  cycle / floor             {total / floor_total:.2f}x\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
