@@ -283,3 +283,23 @@ def min_jerk_segment_into(tau, dur, p0, dp, r0, axis, pos, rot, twist, accel):
             w += r0[i, k] * axis[k]
         twist[3 + i] = w * ds
         accel[3 + i] = w * dds
+
+
+def warm_up(n: int = 7) -> None:
+    """Compile (or load from numba's cache) every kernel before a timed loop starts."""
+    nv = 6 + n
+    M = np.eye(nv)
+    J = np.ones((6, nv))
+    J[:, 6:] += np.eye(6, n)
+    out_m, X = np.zeros((nv, nv)), np.zeros((6, n))
+    J_star, H_star, C_star = np.zeros((6, n)), np.zeros((n, n)), np.zeros(n)
+    L_b, L_s = np.zeros((6, 6)), np.zeros((n, n))
+    reduce_free_floating(M, np.zeros(nv), np.hstack([np.zeros((6, 6)), np.eye(6, n)]), out_m, X, J_star,
+                         H_star, C_star, L_b, L_s)
+    z6, z3, tau = np.zeros(6), np.zeros(3), np.zeros(n)
+    jacobian_transpose_law(J_star, L_s, z6, z6, z6, z6 + 1, z6 + 1, np.ones(n), tau.copy(), tau)
+    feedback_linearization_law(J_star, L_s, out_m, np.zeros(nv), J, z6, z6, z6, z6, z6, z6 + 1, z6 + 1,
+                               z6 + 1, np.ones(n), tau.copy(), tau)
+    pose_error_into(z3, np.eye(3), z3, np.eye(3), z6)
+    load_servicer_state(z3, np.array([1.0, 0, 0, 0]), z3, z3, tau, tau, np.zeros(nv + 1), np.zeros(nv), np.eye(3))
+    min_jerk_segment_into(0.5, 1.0, z3, z3 + 1, np.eye(3), z3 + 0.1, z3.copy(), np.eye(3), z6.copy(), z6.copy())

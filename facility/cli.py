@@ -70,10 +70,12 @@ def cmd_run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     text = path.read_text(encoding="utf-8")
     print(f"running {scn.name} ({scn.duration_s:g} s simulated) -> {out}", file=sys.stderr)
-    summary = run_scenario(scn, out, scenario_text=text, paced=args.paced)
+    summary = run_scenario(scn, out, scenario_text=text, paced=args.paced, viewer_mode=args.viewer)
     summary.pop("_stage_ns", None)
     print_summary(summary)
     print(f"  wrote {out / 'summary.json'} and {out / 'trace.parquet'}")
+    if args.viewer != "none" and (out / "run.rrd").exists():  # --- viewer
+        print(f"  wrote {out / 'run.rrd'}  (view it: rerun {out / 'run.rrd'})")
     status = summary["status"]
     if status in ("ok",):
         return EXIT_OK
@@ -94,6 +96,11 @@ def cmd_validate(args) -> int:
 
 
 def cmd_schema(args) -> int:
+    if args.markdown:
+        from facility.schema_doc import scenario_reference_markdown
+
+        print(scenario_reference_markdown(), end="")
+        return EXIT_OK
     from facility.scenario import Scenario
 
     print(json.dumps(Scenario.model_json_schema(), indent=2))
@@ -111,6 +118,61 @@ def cmd_recover(args) -> int:
     return EXIT_OK
 
 
+# --- analysis commands: compare, report, export (facility/compare.py, report.py, export.py) ---
+
+def cmd_compare(args) -> int:
+    from facility.compare import COMPARE_NAME, compare_runs, format_table, load_run, parse_tolerances, write_json
+
+    tolerances = parse_tolerances(args.tolerance)
+    run_a, run_b = load_run(args.run_a), load_run(args.run_b)
+    result = compare_runs(run_a, run_b, tolerances)
+    print(format_table(result))
+    path = write_json(result, (Path(args.out) if args.out else run_b.path) / COMPARE_NAME)
+    print(f"  wrote {path}")
+    return EXIT_OK if result.passed else EXIT_RUN_FAILED
+
+
+def cmd_report(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")  # headless; the report itself draws on bare Figures, without pyplot
+    from facility.report import write_report
+
+    for path in write_report(args.runs, args.out):
+        print(f"  wrote {path}")
+    return EXIT_OK
+
+
+def cmd_export(args) -> int:
+    from facility.export import export_run
+
+    print(f"  wrote {export_run(args.run, args.format, args.out)}")
+    return EXIT_OK
+
+
+def _add_analysis_commands(sub) -> None:
+    c = sub.add_parser("compare", help="compare two runs channel by channel (sim vs hardware); writes compare.json")
+    c.add_argument("run_a", metavar="RUN_A", help="run folder, e.g. the reference simulation")
+    c.add_argument("run_b", metavar="RUN_B", help="run folder, e.g. the facility run; resampled onto RUN_A's grid")
+    c.add_argument("--tolerance", action="append", metavar="CHANNEL=VALUE",
+                   help="override a group's or a channel's tolerance, in its report unit (repeatable)")
+    c.add_argument("--out", help="folder for compare.json (default: RUN_B's folder)")
+    c.set_defaults(func=cmd_compare)
+
+    rp = sub.add_parser("report", help="plot runs like the paper's figures (PNG)")
+    rp.add_argument("runs", nargs="+", metavar="RUN", help="run folders, overlaid in the figures")
+    rp.add_argument("--out", help="output folder (default: the first run's folder)")
+    rp.set_defaults(func=cmd_report)
+
+    e = sub.add_parser("export", help="export a run's trace as MATLAB .mat or .csv")
+    e.add_argument("run", metavar="RUN", help="run folder")
+    e.add_argument("--format", required=True, choices=["mat", "csv"])
+    e.add_argument("--out", metavar="FILE", help="output file (default: RUN/trace.mat or RUN/trace.csv)")
+    e.set_defaults(func=cmd_export)
+
+# --- end of analysis commands ---
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="facility", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -121,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="output folder (default: runs/<name>-<time>)")
     r.add_argument("--paced", action="store_true", help="pace the loop to the wall clock")
     r.add_argument("--set", action="append", metavar="dotted.path=value", help="override a scenario field (repeatable)")
+    r.add_argument("--viewer", choices=["save", "spawn", "web", "none"], default="save",  # --- viewer
+                   help="rerun viewer: save run.rrd (default), spawn the native viewer, "
+                        "serve the web viewer on 127.0.0.1, or none")
     r.set_defaults(func=cmd_run)
 
     v = sub.add_parser("validate", help="check a scenario file without running it")
@@ -129,11 +194,14 @@ def build_parser() -> argparse.ArgumentParser:
     v.set_defaults(func=cmd_validate)
 
     s = sub.add_parser("schema", help="print the JSON Schema of scenario files")
+    s.add_argument("--markdown", action="store_true", help="print the scenario reference (docs/scenario_reference.md) instead")
     s.set_defaults(func=cmd_schema)
 
     rc = sub.add_parser("recover", help="turn a killed run's journal into trace.parquet")
     rc.add_argument("dir", help="run folder holding journal.arrows")
     rc.set_defaults(func=cmd_recover)
+
+    _add_analysis_commands(sub)  # compare, report, export
     return p
 
 

@@ -67,3 +67,16 @@ def pose_chain_into(R_a, p_a, xpos, xmat9, R_b, p_b, out_pos, out_rot):
         for k in range(3):
             s += R_a[i, k] * xpos[k] + R_ax[i, k] * p_b[k]
         out_pos[i] = s
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel of this module and of the
+    controllers before a timed loop starts, so no cycle pays for compilation."""
+    from controllers.kernels import warm_up as warm_up_controllers
+
+    warm_up_controllers()
+    z = np.zeros(6)
+    torque_loop_into(z, z, z, 1.0, 0.01, z + 1, z.copy())
+    servo_into(z, z, z, z, z, z, z, z, z.copy(), 0.001, z + 1, z.copy())
+    pose_chain_into(np.eye(3), np.zeros(3), np.zeros(3), np.eye(3).ravel(), np.eye(3), np.zeros(3),
+                    np.zeros(3), np.eye(3))

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from facility.build import build
+from facility.kernels import warm_up as warm_up_kernels
 from facility.rt_loop import AsFastAsPossible, PacedClock, run_loop
 from facility.rt_loop.loop import StopRequest
 from facility.scenario import Scenario
@@ -41,14 +42,19 @@ def _version() -> str:
 
 
 def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", paced: bool = False,
-                 profile: bool = False, viewer=None, progress=None, handle_sigint: bool = True) -> dict:
+                 profile: bool = False, viewer=None, progress=None, handle_sigint: bool = True,
+                 viewer_mode: str = "none") -> dict:
     """Run ``scn``; write trace.parquet and summary.json into ``out_dir`` (if given).
+
+    ``viewer_mode`` ("save", "spawn", "web", "none") builds a ``facility.viewer.RunViewer``
+    on the plant unless a ``viewer`` object is passed.
 
     Returns the summary dict. A fault ends the run with ``status`` naming it; the trace
     up to the fault is kept. SIGINT ends it cleanly with status "interrupted".
     """
     setup = build(scn)
     plant = setup.plant
+    warm_up_kernels()  # compile before the clock starts: no cycle pays for it
     feasibility = None
     if plant.name == "facility" and scn.facility.feasibility_check:
         from facility.build import initial_state
@@ -59,6 +65,10 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
         feasibility = check_kuka_feasibility(plant, prediction)  # raises SafetyStop if refused
     steps = int(round(scn.duration_s / scn.dt_s))
     columns = trace_columns(plant.joints == "flexible", plant.extra_channels())
+    if viewer is None and viewer_mode != "none":  # --- viewer: built here, it needs the plant
+        from facility.viewer import RunViewer
+
+        viewer = RunViewer(viewer_mode, out_dir, plant, columns)  # --- end viewer
     meta = {
         "scenario": scn.name,
         "plant": plant.name,

@@ -212,7 +212,7 @@ class Scenario(_Strict):
     plant: Literal["reference", "facility"] = Field("reference", description="reference: free-floating simulation; facility: the emulated lab")
     duration_s: float = Field(gt=0, allow_inf_nan=False, description="simulated time [s]")
     dt_s: float = Field(0.001, gt=0, le=0.01, allow_inf_nan=False, description="control and physics period [s]")
-    seed: int = Field(0, ge=0, description="random seed (sensor noise, sweeps)")
+    seed: int = Field(0, ge=0, description="random seed of the run (recorded; the plants have no random element yet, sweeps set it per case)")
     satellite: SatelliteCfg = SatelliteCfg()
     mount: MountCfg = MountCfg()
     arm: ArmCfg = ArmCfg()

@@ -61,14 +61,17 @@ def base_metrics(trace: dict, prefix: str = "base") -> dict:
     return {"max_displacement_m": float(disp.max()), "max_rotation_deg": float(rot.max())}
 
 
-def momentum_metrics(trace: dict, model: FreeFloatingModel) -> dict:
+def momentum_metrics(trace: dict, model: FreeFloatingModel, max_samples: int = 60000) -> dict:
     """|h(t) - h(0)| of the whole system from the recorded state, through Pinocchio.
 
     Independent of any base integrator: it uses the plant's recorded base twist and
     joint velocities. ``peak_joint_momentum`` is the largest momentum the arm's joint
     motion alone would carry (A_G's joint columns times qd), the scale the drift is
-    compared against.
+    compared against. Runs longer than ``max_samples`` rows are sampled at a stride
+    (reported as ``sample_stride``) to keep the summary quick.
     """
+    stride = max(1, -(-len(trace["t_s"]) // max_samples))
+    trace = {k: v[::stride] for k, v in trace.items()}
     n = len(trace["t_s"])
     if n == 0:
         return {"max_linear_drift_Ns": None, "max_angular_drift_Nms": None}
@@ -102,6 +105,7 @@ def momentum_metrics(trace: dict, model: FreeFloatingModel) -> dict:
         "peak_joint_angular_Nms": peak_ang,
         "relative_linear_drift": lin_drift / peak_lin if peak_lin > 0 else None,
         "relative_angular_drift": ang_drift / peak_ang if peak_ang > 0 else None,
+        "sample_stride": stride,
     }
 
 

@@ -88,6 +88,13 @@ class TraceRecorder:
         self._n += 1
         return r
 
+    def current_block(self) -> np.ndarray:
+        """Rows of the block being filled (full when the loop's ``on_block`` hook runs).
+
+        A view, valid until the next ``row()``; the viewer copies what it keeps.
+        """
+        return self._block[: self._n]
+
     def flush(self) -> None:
         if self._n == 0:
             return

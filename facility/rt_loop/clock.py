@@ -17,6 +17,9 @@ class AsFastAsPossible:
     def start(self) -> None:
         pass
 
+    def stop(self) -> None:
+        pass
+
     def wait(self, k: int) -> None:
         pass
 
@@ -47,8 +50,18 @@ class PacedClock:
 
     def start(self) -> None:
         self.granted["timer_slack_1ns"] = _set_timer_slack(1)
+        self._old_policy = os.sched_getscheduler(0) if hasattr(os, "sched_getscheduler") else None
+        self._old_param = os.sched_getparam(0) if self._old_policy is not None else None
         self.granted["sched_fifo"] = _set_fifo()
         self.t0 = time.perf_counter_ns()
+
+    def stop(self) -> None:
+        """Give back the real-time scheduling class (the process may go on with other work)."""
+        if self.granted.get("sched_fifo") and self._old_policy is not None:
+            try:
+                os.sched_setscheduler(0, self._old_policy, self._old_param)
+            except OSError:
+                pass
 
     def wait(self, k: int) -> None:
         deadline = self.t0 + k * self.period_ns

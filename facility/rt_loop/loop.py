@@ -128,6 +128,7 @@ def run_loop(plant: Plant, controller: Controller, trajectory, steps: int, dt_s:
         else:
             status = f"fault: {type(exc).__name__}: {exc}"
     finally:
+        clock.stop()
         if gc_was_enabled:
             gc.enable()
     wall = time.perf_counter() - t_start

@@ -1,0 +1,137 @@
+"""ViewerCore: trace rows in, rerun sends out. Runs in the viewer's worker process.
+
+Rows are gathered in a preallocated buffer; every ``send_period_s`` of simulated time
+they go out as a few ``send_dataframe`` calls (see batches.py for why): the plots at
+every row, the bodies' Transform3D at every ``transform_stride``-th row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import rerun as rr
+
+from facility.viewer.batches import TIMELINE, BatchBuilder
+from facility.viewer.blueprint import default_blueprint
+from facility.viewer.scene import SceneMirror
+from facility.viewer.series import Series, series_for
+from facility.viewer.sinks import open_sink
+
+__all__ = ["SceneSpec", "ViewerSpec", "ViewerCore", "APPLICATION_ID"]
+
+APPLICATION_ID = "oos_facility"
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """One 3D view: a MuJoCo model posed from the trace (picklable)."""
+
+    root: str
+    title: str
+    model: mujoco.MjModel
+    qpos0: np.ndarray
+    mocap_pos: np.ndarray
+    mocap_quat_wxyz: np.ndarray
+
+
+@dataclass(frozen=True)
+class ViewerSpec:
+    """Everything the worker needs to build the recording (picklable)."""
+
+    mode: str
+    out_dir: Path | None
+    columns: list[str]
+    scenes: list[SceneSpec]
+    dt_s: float
+    decimate_hz: float
+    send_period_s: float
+    max_entities_per_send: int
+    recording_name: str | None = None
+    ports: dict = field(default_factory=dict)
+
+
+def _split(n: int, size: int) -> list[range]:
+    """``range(n)`` in near-equal consecutive parts of at most ``size``."""
+    parts = max(1, -(-n // size))
+    edges = np.linspace(0, n, parts + 1).round().astype(int)
+    return [range(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+class ViewerCore:
+    """Opens the sink, logs the static scene, then sends rows as they come."""
+
+    def __init__(self, spec: ViewerSpec) -> None:
+        self.spec = spec
+        self.columns = list(spec.columns)
+        self.transform_stride = max(1, round(1.0 / (spec.decimate_hz * spec.dt_s)))
+        self._send_rows = max(1, round(spec.send_period_s / spec.dt_s))
+        self._t_col = self.columns.index("t_s")
+        self.scenes = [SceneMirror(s.root, s.model, self.columns, (s.qpos0, s.mocap_pos, s.mocap_quat_wxyz))
+                       for s in spec.scenes]
+        self.series: list[Series] = series_for(self.columns)
+        blueprint = default_blueprint([(m.root, s.title, m.camera()) for m, s in zip(self.scenes, spec.scenes)],
+                                      self.series)
+        self.sink = open_sink(spec.mode, spec.out_dir, blueprint, APPLICATION_ID, recording_id=None, **spec.ports)
+        self.rec: rr.RecordingStream = self.sink.rec
+        if spec.recording_name:
+            self.rec.send_recording_name(spec.recording_name)
+        self._log_static()
+        self._buf = np.full((self._send_rows + 1000, len(self.columns)), np.nan)  # pages touched now
+        self._n = 0
+        self._rows_sent = 0
+        self.sends = 0
+
+    def _log_static(self) -> None:
+        for scene in self.scenes:
+            scene.log_static(self.rec)
+        for s in self.series:
+            self.rec.log(s.entity, rr.SeriesLines(names=list(s.names)), static=True)
+
+    def add_rows(self, rows: np.ndarray) -> None:
+        """Take the next rows of the trace (in order); send when a period is complete."""
+        while len(rows):
+            take = min(len(rows), len(self._buf) - self._n)
+            self._buf[self._n:self._n + take] = rows[:take]
+            self._n += take
+            rows = rows[take:]
+            if self._n >= self._send_rows:
+                self.send()
+
+    def send(self) -> None:
+        """Send every buffered row: the plots, then each scene's bodies."""
+        if self._n == 0:
+            return
+        rows, first = self._buf[: self._n], self._rows_sent
+        max_e = self.spec.max_entities_per_send
+        for part in _split(len(self.series), max_e):
+            batch = BatchBuilder(rows[:, self._t_col])
+            for i in part:
+                batch.add_scalars(self.series[i].entity, self.series[i].compute(rows))
+            self._send(batch)
+        sampled = rows[(-first) % self.transform_stride:: self.transform_stride]  # rows k % stride == 0
+        if len(sampled):
+            for scene in self.scenes:
+                pos, quat_xyzw = scene.poses(sampled)
+                entities = scene.moving_entities
+                for part in _split(len(entities), max_e):
+                    batch = BatchBuilder(sampled[:, self._t_col])
+                    for i in part:
+                        batch.add_transforms(entities[i], pos[i], quat_xyzw[i])
+                    self._send(batch)
+        self._rows_sent += self._n
+        self._n = 0
+
+    def _send(self, batch: BatchBuilder) -> None:
+        self.rec.send_dataframe(batch.build(), index=TIMELINE)
+        self.sends += 1
+
+    def finish(self) -> None:
+        """Send what is left and flush (the sink stays open: web mode may keep serving)."""
+        self.send()
+        self.rec.flush()
+
+    def close(self) -> None:
+        self.sink.close()

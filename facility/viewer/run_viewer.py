@@ -1,0 +1,282 @@
+"""RunViewer: a run streamed to rerun while the 1 ms loop goes, at almost no cost to it.
+
+The loop calls ``on_block(recorder, k)`` after every block of 100 rows and ``finish`` at
+the end. The viewer hands each block to its worker process (facility.viewer.worker)
+with one ``writev`` into a 1 MiB pipe; the worker does every rerun call (see core.py)
+on the other core. Measured on the 2-core VM: in-process sends cost the loop ~6 us per
+cycle and 0.7-1.5 ms per send, enough to overrun paced 1 ms cycles; the hand-over costs
+well under 1 us per cycle.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import select
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from facility.errors import FacilityError
+from facility.models import JointParams, MountPose, SatelliteParams, compile_spec, servicer_spec
+from facility.viewer.core import SceneSpec, ViewerCore, ViewerSpec
+from facility.viewer.sinks import VIEWER_MODES, check_display
+from facility.viewer.protocol import FRAME, read_message, write_message
+
+__all__ = ["RunViewer", "ViewerStats", "servicer_display_model"]
+
+_F_SETPIPE_SZ = 1031  # Linux fcntl
+_PIPE_BYTES = 1 << 20
+_START_TIMEOUT_S = 60.0
+_FINISH_TIMEOUT_S = 120.0
+_MAX_FRAME_ROWS = 10_000
+SEND_PERIOD_S = {"save": 1.0, "spawn": 0.25, "web": 0.25}
+
+
+@dataclass
+class ViewerStats:
+    """Wall time the viewer took inside the loop's hooks (``finish`` not included)."""
+
+    hook_calls: int = 0
+    hook_s: float = 0.0
+    hook_max_s: float = 0.0
+    sends: int = 0  # send_dataframe calls the worker made
+
+
+def servicer_display_model(servicer_model) -> mujoco.MjModel:
+    """A MuJoCo model of the virtual servicer (rigid arm), for display only.
+
+    Built from the facility's Pinocchio servicer model (``facility.models.pinocchio_servicer``):
+    the satellite mass and inertia of its free-flyer joint and the ``lwr_mount`` frame.
+    """
+    import pinocchio as pin
+
+    inertia = servicer_model.inertias[servicer_model.getJointId("satellite_free")]
+    placement = servicer_model.frames[servicer_model.getFrameId("lwr_mount")].placement
+    x, y, z, w = pin.Quaternion(placement.rotation).coeffs()  # Pinocchio coeffs are xyzw
+    mount = MountPose(tuple(map(float, placement.translation)), (float(w), float(x), float(y), float(z)))
+    sat = SatelliteParams(float(inertia.mass), tuple(float(v) for v in np.diag(inertia.inertia)))
+    return compile_spec(servicer_spec(sat, mount, JointParams("rigid")))
+
+
+def _scene_specs(plant) -> list[SceneSpec]:
+    d = plant.data
+    start = (d.qpos.copy(), d.mocap_pos.copy(), d.mocap_quat.copy())
+    if getattr(plant, "servicer_model", None) is not None:  # the facility: lab + virtual servicer
+        servicer = servicer_display_model(plant.servicer_model)
+        rest = mujoco.MjData(servicer)
+        return [SceneSpec("lab", "Lab: KUKA + LWR + target mockup", plant.model, *start),
+                SceneSpec("inertial", "Virtual servicer, inertial frame", servicer,
+                          rest.qpos.copy(), rest.mocap_pos.copy(), rest.mocap_quat.copy())]
+    return [SceneSpec("inertial", "Servicer, inertial frame (orbit)", plant.model, *start)]
+
+
+class RunViewer:
+    """A run's live 3D scene and plots in rerun.
+
+    Args:
+        mode: "save" writes ``out_dir/run.rrd`` (no display needed); "spawn" opens the
+            native viewer live; "web" serves the web viewer on 127.0.0.1 and prints its
+            URL on stderr; "none" does nothing. spawn and web also write run.rrd when
+            ``out_dir`` is given.
+        out_dir: the run folder.
+        plant: the plant the loop runs (its ``model``/``data``; on the facility also its
+            ``servicer_model``, shown in the inertial frame as a second 3D view).
+        columns: the trace columns (``TraceRecorder.columns``).
+        decimate_hz: rate of the 3D body transforms [Hz]; the plots get every cycle.
+        send_period_s: simulated time the worker gathers per send [s]; default 1.0 for
+            "save", 0.25 for the live modes. A send costs per entity, not per row, so
+            longer periods cost the worker less; a live view lags by about this much.
+        max_entities_per_send: entities per ``send_dataframe`` call.
+        linger: web mode only: after the run, keep serving until Ctrl-C.
+        in_process: do the rerun work inside the hooks instead of in the worker
+            process (debugging; the loop then pays for it).
+        spawn_port, grpc_port, web_port: the native viewer's port (default 9876); the
+            web mode's gRPC and HTTP ports (default: free ones).
+    """
+
+    def __init__(self, mode: str = "save", out_dir: Path | None = None, plant=None, columns: list[str] | None = None,
+                 decimate_hz: float = 50.0, send_period_s: float | None = None, max_entities_per_send: int = 16,
+                 linger: bool = True, in_process: bool = False, spawn_port: int = 9876,
+                 grpc_port: int | None = None, web_port: int | None = None) -> None:
+        if mode not in VIEWER_MODES:
+            raise FacilityError(f"viewer mode {mode!r} is unknown; choose one of {list(VIEWER_MODES)}")
+        self.mode = mode
+        self.stats = ViewerStats()
+        self.url: str | None = None
+        self.rrd_path: Path | None = None
+        self._core: ViewerCore | None = None
+        self._proc: subprocess.Popen | None = None
+        self._failed = False
+        self._rows_seen = 0
+        if mode == "none":
+            return
+        if plant is None or not columns:
+            raise FacilityError(f"viewer {mode!r} needs the plant and the trace columns")
+        if mode == "save" and out_dir is None:
+            raise FacilityError("viewer 'save' writes run.rrd into the run's output folder, but none was given")
+        if mode == "spawn":
+            check_display()
+        self.columns = list(columns)
+        self._linger = linger
+        if send_period_s is None:
+            send_period_s = SEND_PERIOD_S[mode]
+        ports = {"spawn_port": spawn_port, "grpc_port": grpc_port, "web_port": web_port}
+        name = f"{Path(out_dir).name} ({plant.name})" if out_dir is not None else plant.name
+        spec = ViewerSpec(mode, Path(out_dir) if out_dir is not None else None, self.columns, _scene_specs(plant),
+                          float(plant.model.opt.timestep), decimate_hz, send_period_s, max_entities_per_send,
+                          name, ports)
+        if in_process:
+            self._core = ViewerCore(spec)
+            self.url, self.rrd_path = self._core.sink.url, self._core.sink.rrd_path
+        else:
+            self._start_worker(spec)
+        if self.url:
+            print(f"rerun web viewer: {self.url}", file=sys.stderr)
+
+    # ------------------------------------------------------------------ worker
+    def _start_worker(self, spec: ViewerSpec) -> None:
+        linux = sys.platform.startswith("linux")
+        # The worker asks for SIGTERM on our death itself (no preexec_fn in this process).
+        self._proc = subprocess.Popen([sys.executable, "-m", "facility.viewer.worker"], stdin=subprocess.PIPE,
+                                      stdout=subprocess.PIPE)
+        if linux:
+            try:
+                fcntl.fcntl(self._proc.stdin.fileno(), _F_SETPIPE_SZ, _PIPE_BYTES)
+            except OSError:
+                pass  # a smaller pipe only means the hand-over may wait for the worker
+        write_message(self._proc.stdin, spec)
+        reply = self._reply(_START_TIMEOUT_S)
+        if reply is None or reply[0] != "ready":
+            self._stop_worker()
+            why = reply[1] if reply else "the viewer worker exited during start-up (see the lines above)"
+            raise FacilityError(why)
+        _, self.url, rrd = reply
+        self.rrd_path = Path(rrd) if rrd else None
+        self._fd = self._proc.stdin.fileno()
+
+    def _reply(self, timeout_s: float):
+        ready, _, _ = select.select([self._proc.stdout], [], [], timeout_s)
+        return read_message(self._proc.stdout) if ready else None
+
+    def _write(self, kind: bytes, rows: np.ndarray | None = None) -> None:
+        parts = [FRAME.pack(kind, 0 if rows is None else len(rows))]
+        if rows is not None:
+            parts.append(memoryview(np.ascontiguousarray(rows)).cast("B"))
+        total = sum(len(p) for p in parts)
+        done = os.writev(self._fd, parts)
+        if done < total:  # a blocking pipe writes it all unless a signal came in between
+            rest = memoryview(b"".join(bytes(p) for p in parts))[done:]
+            while len(rest):
+                rest = rest[os.write(self._fd, rest):]
+
+    def _stop_worker(self) -> None:
+        proc, self._proc = self._proc, None
+        if proc is None:
+            return
+        try:
+            proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+
+    # ------------------------------------------------------------------ hooks
+    def on_block(self, recorder, k: int) -> None:
+        """The loop completed cycle ``k - 1``; hand over the rows since the last call."""
+        if self._failed or (self._proc is None and self._core is None):
+            return
+        t0 = time.perf_counter()
+        self._hand_over(self._new_rows(recorder, k))
+        dt = time.perf_counter() - t0
+        st = self.stats
+        st.hook_calls += 1
+        st.hook_s += dt
+        st.hook_max_s = max(st.hook_max_s, dt)
+
+    def finish(self, recorder) -> None:
+        """Send the rest and close run.rrd; web mode keeps serving until Ctrl-C if ``linger``."""
+        if self._proc is None and self._core is None:
+            return
+        try:
+            rows = recorder.array()[self._rows_seen:]
+            for i in range(0, len(rows), _MAX_FRAME_ROWS):
+                self._hand_over(rows[i:i + _MAX_FRAME_ROWS])
+            if not self._failed:
+                self._finish_sends()
+            if self.mode == "web" and self._linger and not self._failed:
+                print(f"rerun web viewer: {self.url} still serving the finished run; press Ctrl-C to stop",
+                      file=sys.stderr)
+                self._wait_for_interrupt()
+        finally:
+            self._close()
+
+    # ------------------------------------------------------------------ work
+    def _new_rows(self, recorder, k: int) -> np.ndarray:
+        need = k - self._rows_seen
+        block = recorder.current_block()
+        if need <= len(block):
+            return block[len(block) - need:]
+        return recorder.array()[self._rows_seen:k]  # the recorder flushed in between
+
+    def _hand_over(self, rows: np.ndarray) -> None:
+        if self._failed or len(rows) == 0:
+            return
+        try:
+            if self._core is not None:
+                self._core.add_rows(rows)
+            else:
+                self._write(b"B", rows)
+        except Exception as exc:  # noqa: BLE001 - the run matters more than its picture
+            self._fail(exc)
+        self._rows_seen += len(rows)
+
+    def _finish_sends(self) -> None:
+        if self._core is not None:
+            self._core.finish()
+            self.stats.sends = self._core.sends
+            return
+        try:
+            self._write(b"F")
+            reply = self._reply(_FINISH_TIMEOUT_S)
+        except OSError as exc:
+            self._fail(exc)
+            return
+        if reply is None or reply[0] != "done":
+            self._fail(RuntimeError("the viewer worker did not finish (see the lines above)"))
+        else:
+            self.stats.sends = reply[1]
+
+    def _wait_for_interrupt(self) -> None:
+        if self._core is not None:
+            self._core.sink.wait_for_interrupt()
+            return
+        try:
+            while self._proc is not None and self._proc.poll() is None:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
+
+    def _close(self) -> None:
+        if self._core is not None:
+            core, self._core = self._core, None
+            core.close()
+        if self._proc is not None:
+            try:
+                self._write(b"C")
+            except OSError:
+                pass
+            self._stop_worker()
+
+    def _fail(self, exc: Exception) -> None:
+        self._failed = True
+        print(f"viewer: stopped after {type(exc).__name__}: {exc}; the run goes on without it", file=sys.stderr)

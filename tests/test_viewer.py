@@ -1,0 +1,329 @@
+"""The rerun viewer: what run.rrd holds, read back with rerun's own reader.
+
+Invariants, not snapshots: the body transforms the viewer logs must agree with what the
+plant and the flight software recorded independently (Pinocchio's tool pose, the
+satellite pose, the pose where the KUKA held the LWR base), at the decimated rate, and
+the plots must hold one sample per cycle. Overhead is measured, not tested (timing is
+flaky): see the viewer's module docstring and the benchmark command in its report.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import urllib.request
+from collections import defaultdict
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+import rerun as rr
+from helpers import SCENARIO_DIR
+from rerun.chunk import RrdReader
+
+from controllers.trajectory import euler321_to_matrix
+from facility.build import build
+from facility.errors import FacilityError
+from facility.run import run_scenario
+from facility.scenario import load_scenario
+from facility.trace import TraceRecorder, read_trace, trace_columns
+from facility.viewer import (
+    RRD_NAME,
+    RunViewer,
+    SceneMirror,
+    body_entity_paths,
+    euler321_from_quat_wxyz,
+    joint_columns,
+)
+
+STRIDE = 20  # 50 Hz of the default decimate_hz at dt = 1 ms
+
+
+def _scenario(name: str, duration_s: float):
+    return load_scenario(SCENARIO_DIR / name).model_copy(update={"duration_s": duration_s})
+
+
+def read_rrd(path: Path) -> tuple[dict[str, dict[str, np.ndarray]], set[str]]:
+    """Temporal data per entity ({component: values sorted by time, "t_ns": times}) and
+    the entities holding static data, from the recording store of ``path``."""
+    parts: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
+    static: set[str] = set()
+    for chunk in RrdReader(path).store().stream():
+        if chunk.is_static:
+            static.add(chunk.entity_path)
+            continue
+        rb = chunk.to_record_batch()
+        for name in rb.schema.names:
+            if name == "sim_time":
+                parts[chunk.entity_path]["t_ns"].append(rb.column(name).cast("int64").to_numpy())
+            elif not name.startswith("rerun.controls"):
+                parts[chunk.entity_path][name].append(np.array(rb.column(name).to_pylist(), dtype=float))
+    temporal = {}
+    for entity, cols in parts.items():
+        t = np.concatenate(cols.pop("t_ns"))
+        order = np.argsort(t, kind="stable")
+        temporal[entity] = {"t_ns": t[order], **{c: np.concatenate(v)[order] for c, v in cols.items()}}
+    return temporal, static
+
+
+def _pose(entity: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (n, 3) and rotation matrices (n, 3, 3) of logged Transform3Ds."""
+    pos = entity["Transform3D:translation"].reshape(-1, 3)
+    quat_xyzw = entity["Transform3D:quaternion"].reshape(-1, 4)
+    rot = np.empty((len(pos), 9))
+    for i, q in enumerate(quat_xyzw[:, [3, 0, 1, 2]]):  # rerun xyzw -> MuJoCo wxyz
+        mujoco.mju_quat2Mat(rot[i], q / np.linalg.norm(q))
+    return pos, rot.reshape(-1, 3, 3)
+
+
+def _rot_wxyz(quat: np.ndarray) -> np.ndarray:
+    out = np.empty((len(quat), 9))
+    for i, q in enumerate(quat):
+        mujoco.mju_quat2Mat(out[i], q)
+    return out.reshape(-1, 3, 3)
+
+
+def _cols(trace: dict, prefix: str, axes: str) -> np.ndarray:
+    return np.column_stack([trace[f"{prefix}_{a}"] for a in axes])
+
+
+@pytest.fixture(scope="module")
+def facility_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("viewer_facility")
+    # 2.5 s: the move starts at t = 1 s, so the satellite, and the KUKA with it, moves.
+    summary = run_scenario(_scenario("paper_hil_jt.yaml", 2.5), out, viewer_mode="save")
+    assert summary["status"] == "ok"
+    temporal, static = read_rrd(out / RRD_NAME)
+    trace, _ = read_trace(out)
+    return out, summary, temporal, static, trace
+
+
+@pytest.fixture(scope="module")
+def reference_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("viewer_reference")
+    summary = run_scenario(_scenario("paper_sim_jt.yaml", 1.0), out, viewer_mode="save")
+    assert summary["status"] == "ok"
+    temporal, static = read_rrd(out / RRD_NAME)
+    trace, _ = read_trace(out)
+    return out, summary, temporal, static, trace
+
+
+FACILITY_BODIES = ["/lab/kuka/kuka_link1", "/lab/kuka/kuka_link6", "/lab/adapter", "/lab/lwr/lwr_base",
+                   "/lab/lwr/link_7", "/inertial/satellite", "/inertial/lwr/lwr_base", "/inertial/lwr/link_7"]
+SERIES = ["/plots/tracking/err_pos_mm", "/plots/tracking/err_ori_deg", "/plots/base/pos_mm",
+          "/plots/base/euler321_deg", "/plots/joints/tau_cmd_Nm"]
+EMULATION = ["/plots/emulation/base_pos_err_mm", "/plots/emulation/base_ori_err_deg"]
+
+
+def test_facility_rrd_has_body_transforms_at_the_decimated_rate(facility_run):
+    _, summary, temporal, _, _ = facility_run
+    steps = summary["steps"]
+    expected_t = np.arange(0, steps, STRIDE) * 1_000_000  # ns
+    for body in FACILITY_BODIES:
+        assert body in temporal, sorted(temporal)
+        np.testing.assert_array_equal(temporal[body]["t_ns"], expected_t, err_msg=body)
+        # one instance per row: (rows, instances, components)
+        assert temporal[body]["Transform3D:translation"].shape == (len(expected_t), 1, 3)
+        assert temporal[body]["Transform3D:quaternion"].shape == (len(expected_t), 1, 4)
+
+
+def test_facility_rrd_has_every_plot_at_every_cycle(facility_run):
+    _, summary, temporal, _, trace = facility_run
+    steps = summary["steps"]
+    widths = {"/plots/joints/tau_cmd_Nm": 7, "/plots/emulation/base_pos_err_mm": 1,
+              "/plots/emulation/base_ori_err_deg": 1}
+    for entity in SERIES + EMULATION:
+        assert entity in temporal, sorted(temporal)
+        np.testing.assert_array_equal(temporal[entity]["t_ns"], np.arange(steps) * 1_000_000, err_msg=entity)
+        assert temporal[entity]["Scalars:scalars"].shape == (steps, widths.get(entity, 3)), entity
+    np.testing.assert_allclose(temporal["/plots/tracking/err_pos_mm"]["Scalars:scalars"],
+                               _cols(trace, "err_pos", "xyz") * 1e3)
+    emu = np.linalg.norm(_cols(trace, "lab_base_pos", "xyz") - _cols(trace, "base_pos", "xyz"), axis=1) * 1e3
+    np.testing.assert_allclose(temporal["/plots/emulation/base_pos_err_mm"]["Scalars:scalars"][:, 0], emu)
+
+
+def test_facility_rrd_has_the_shapes_and_a_blueprint(facility_run):
+    out, _, _, static, _ = facility_run
+    for entity in ["/lab/world/box", "/lab/kuka/kuka_base/box", "/lab/kuka/kuka_link2/capsule",
+                   "/lab/adapter/cylinder", "/lab/lwr/link_6/ellipsoid", "/lab/target/mockup/box",
+                   "/inertial/satellite/box", "/inertial/lwr/link_1/capsule"]:
+        assert entity in static, sorted(static)
+    assert RrdReader(out / RRD_NAME).blueprints(), "no default blueprint in run.rrd"
+
+
+def test_inertial_arm_matches_the_flight_software_tool_pose(facility_run):
+    """The display servicer's link 7 (tool site at its origin) is where Pinocchio put the tool."""
+    _, _, temporal, _, trace = facility_run
+    k = np.arange(0, len(trace["t_s"]), STRIDE)
+    pos, rot = _pose(temporal["/inertial/lwr/link_7"])
+    np.testing.assert_allclose(pos, _cols(trace, "ee_pos", "xyz")[k], atol=2e-6)
+    np.testing.assert_allclose(rot, _rot_wxyz(_cols(trace, "ee_quat", "wxyz")[k]), atol=2e-6)
+    sat_pos, sat_rot = _pose(temporal["/inertial/satellite"])
+    np.testing.assert_allclose(sat_pos, _cols(trace, "base_pos", "xyz")[k], atol=1e-6)
+    np.testing.assert_allclose(sat_rot, _rot_wxyz(_cols(trace, "base_quat", "wxyz")[k]), atol=1e-6)
+
+
+def test_lab_lwr_base_follows_the_kuka_as_the_plant_recorded(facility_run):
+    """T_lab_lwrbase(t) T_mount^-1 lab_base(t)^-1 is the fixed lab-to-inertial map: the
+    displayed KUKA (from kuka_q) holds the LWR base where the plant measured it."""
+    _, _, temporal, _, trace = facility_run
+    k = np.arange(0, len(trace["t_s"]), STRIDE)
+    pos, rot = _pose(temporal["/lab/lwr/lwr_base"])
+    lab_rot = _rot_wxyz(_cols(trace, "lab_base_quat", "wxyz")[k])
+    lab_pos = _cols(trace, "lab_base_pos", "xyz")[k]
+    mount = np.array([0.0, 0.0, 0.59])  # the scenario's default mount: +z face, axes aligned
+    # T_lab_inertial = T_lab_lwrbase T_mount^-1 T_inertial_sat^-1 (rotation and translation).
+    r_li = rot @ np.transpose(lab_rot, (0, 2, 1))
+    p_li = pos - np.einsum("nij,j->ni", rot, mount) - np.einsum("nij,nj->ni", r_li, lab_pos)
+    tol_m = 1e-5  # float32 storage of ~2 m coordinates: ~2e-7 m
+    assert np.ptp(p_li, axis=0).max() < tol_m, np.ptp(p_li, axis=0)
+    assert np.abs(r_li - r_li[0]).max() < 1e-5
+    # ...and the check can fail: the KUKA moved the base ~0.9 mm by t = 2.5 s, 90x tol_m.
+    assert np.ptp(pos, axis=0).max() > 20 * tol_m
+
+
+def test_reference_run_shows_the_servicer_in_the_inertial_frame(reference_run):
+    _, summary, temporal, static, trace = reference_run
+    assert not any(e.startswith("/lab") for e in list(temporal) + list(static))
+    assert not any(e.startswith("/plots/emulation") for e in temporal)
+    for entity in SERIES:
+        assert len(temporal[entity]["t_ns"]) == summary["steps"], entity
+    k = np.arange(0, summary["steps"], STRIDE)
+    pos, _ = _pose(temporal["/inertial/satellite"])
+    np.testing.assert_allclose(pos, _cols(trace, "base_pos", "xyz")[k], atol=1e-6)
+    tool, _ = _pose(temporal["/inertial/lwr/link_7"])
+    np.testing.assert_allclose(tool, _cols(trace, "ee_pos", "xyz")[k], atol=2e-6)
+
+
+def test_euler321_inverts_the_trajectory_convention(rng):
+    angles = rng.uniform([-np.pi, -1.5, -np.pi], [np.pi, 1.5, np.pi], size=(50, 3))
+    quats = np.empty((50, 4))
+    for i, (psi, theta, phi) in enumerate(angles):
+        mujoco.mju_mat2Quat(quats[i], euler321_to_matrix(psi, theta, phi).ravel())
+    np.testing.assert_allclose(euler321_from_quat_wxyz(quats), angles, atol=1e-9)
+
+
+def test_every_lab_joint_is_posed_from_the_trace():
+    setup = build(_scenario("paper_hil_jt.yaml", 0.1))
+    plant = setup.plant
+    columns = trace_columns(True, plant.extra_channels())
+    adr, idx = joint_columns(plant.model, columns)
+    assert sorted(adr) == list(range(plant.model.nq))
+    names = {columns[i] for i in idx}
+    assert {f"kuka_q_{i}" for i in range(1, 7)} | {f"theta_{i}" for i in range(1, 8)} <= names
+
+
+def test_every_visual_geom_type_becomes_a_static_shape(tmp_path):
+    m = mujoco.MjModel.from_xml_string("""
+    <mujoco><asset><mesh name="tet" vertex="0 0 0  1 0 0  0 1 0  0 0 1"/></asset>
+      <worldbody><geom type="plane" size="2 3 0.1"/>
+        <body name="b" pos="1 0 0">
+          <geom type="box" size="0.1 0.2 0.3"/>
+          <geom type="capsule" size="0.1" fromto="0 0 0  0 0 1"/>
+          <geom type="cylinder" size="0.2 0.4"/>
+          <geom type="sphere" size="0.3"/>
+          <geom type="ellipsoid" size="0.1 0.2 0.3"/>
+          <geom type="mesh" mesh="tet"/>
+          <geom type="sphere" size="0.5" group="3"/>
+        </body></worldbody></mujoco>""")
+    rec = rr.RecordingStream("test_viewer")
+    rec.set_sinks(rr.FileSink(str(tmp_path / "s.rrd")))
+    SceneMirror("s", m, []).log_static(rec)
+    rec.flush()
+    rec.disconnect()
+    static = {c.entity_path: c.to_record_batch() for c in RrdReader(tmp_path / "s.rrd").store().stream() if c.is_static}
+    for entity in ["/s/world/box", "/s/b/box", "/s/b/capsule", "/s/b/cylinder", "/s/b/ellipsoid", "/s/b/mesh_0"]:
+        assert entity in static, sorted(static)
+    # rerun's capsule starts at its translation and runs +z for its length; MuJoCo's is centred.
+    cap = static["/s/b/capsule"]
+    start = np.array(cap.column("Capsules3D:translations").to_pylist()[0][0])
+    (length,) = cap.column("Capsules3D:lengths").to_pylist()[0]
+    x, y, z, w = cap.column("Capsules3D:quaternions").to_pylist()[0][0]
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, np.array([w, x, y, z]))
+    end = start + rot.reshape(3, 3) @ [0.0, 0.0, length]
+    ends = sorted([tuple(np.round(start, 6) + 0.0), tuple(np.round(end, 6) + 0.0)], key=lambda p: p[2])
+    np.testing.assert_allclose(ends, [[0, 0, 0], [0, 0, 1]], atol=1e-6)  # fromto "0 0 0  0 0 1"
+    # the sphere of group 3 (collision) is not shown: one ellipsoid each for the sphere and the ellipsoid
+    half = np.array(static["/s/b/ellipsoid"].column("Ellipsoids3D:half_sizes").to_pylist()[0])
+    np.testing.assert_allclose(half, [[0.3, 0.3, 0.3], [0.1, 0.2, 0.3]], rtol=1e-6)
+    # the plane is a flat box whose top face lies on the plane
+    floor = static["/s/world/box"]
+    np.testing.assert_allclose(floor.column("Boxes3D:half_sizes").to_pylist()[0][0][:2], [2, 3])
+    assert floor.column("Boxes3D:centers").to_pylist()[0][0][2] < 0
+
+
+def test_body_paths_escape_a_name_that_is_another_bodys_prefix():
+    m = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><body name="a"><geom size="0.1"/><body name="a/b"><geom size="0.1"/>'
+        "</body></body></worldbody></mujoco>")
+    assert body_entity_paths(m, "s") == ["s/world", "s/a", "s/a.b"]
+
+
+def test_cli_run_mentions_run_rrd_and_none_writes_none(tmp_path):
+    def run(out, *extra):
+        return subprocess.run([sys.executable, "-m", "facility.cli", "run", str(SCENARIO_DIR / "paper_sim_jt.yaml"),
+                               "--set", "duration_s=0.3", "--out", str(out), *extra],
+                              capture_output=True, text=True, timeout=120)
+    proc = run(tmp_path / "save")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "save" / RRD_NAME).is_file()
+    assert str(tmp_path / "save" / RRD_NAME) in proc.stdout
+    proc = run(tmp_path / "none", "--viewer", "none")
+    assert proc.returncode == 0, proc.stderr
+    assert not (tmp_path / "none" / RRD_NAME).exists()
+
+
+def test_cli_spawn_without_a_display_is_one_clear_line(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.run([sys.executable, "-m", "facility.cli", "run", str(SCENARIO_DIR / "paper_sim_jt.yaml"),
+                           "--set", "duration_s=0.1", "--out", str(tmp_path), "--viewer", "spawn"],
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == FacilityError.exit_code
+    assert "Traceback" not in proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1 and "needs a display" in lines[0], proc.stderr
+
+
+def test_web_mode_serves_on_localhost_and_stops_its_server(tmp_path):
+    setup = build(_scenario("paper_sim_jt.yaml", 0.1))
+    columns = trace_columns(False, setup.plant.extra_channels())
+    viewer = RunViewer("web", tmp_path, setup.plant, columns, linger=False)
+    try:
+        assert viewer.url.startswith("http://127.0.0.1:")
+        with urllib.request.urlopen(viewer.url, timeout=10) as page:
+            assert page.status == 200 and b"Rerun" in page.read()
+    finally:
+        viewer.finish(TraceRecorder(columns, None))
+    web_port = int(viewer.url.split(":")[2].split("/")[0])
+    with socket.socket() as s:
+        assert s.connect_ex(("127.0.0.1", web_port)) != 0, "the web viewer server outlived finish()"
+    assert (tmp_path / RRD_NAME).is_file()
+
+
+def test_in_process_mode_writes_the_same_recording(tmp_path):
+    """The worker process and the in-process path share ViewerCore: same entities, same rows."""
+    scn = _scenario("paper_sim_jt.yaml", 0.5)
+    setup = build(scn)
+    columns = trace_columns(False, setup.plant.extra_channels())
+    rec = TraceRecorder(columns, None)
+    viewer = RunViewer("save", tmp_path, setup.plant, columns, in_process=True)
+    rows = np.zeros((500, len(columns)))
+    rows[:, columns.index("t_s")] = np.arange(500) * 1e-3
+    rows[:, columns.index("base_quat_w")] = 1.0
+    for i in range(0, 500, 100):
+        for r in rows[i:i + 100]:
+            rec.row()[:] = r
+        viewer.on_block(rec, i + 100)
+    viewer.finish(rec)
+    temporal, _ = read_rrd(tmp_path / RRD_NAME)
+    assert len(temporal["/plots/joints/tau_cmd_Nm"]["t_ns"]) == 500
+    assert len(temporal["/inertial/lwr/link_7"]["t_ns"]) == 500 // STRIDE
+
+
+def test_unknown_mode_names_the_choices():
+    with pytest.raises(FacilityError, match="choose one of"):
+        RunViewer("movie")
