@@ -37,7 +37,7 @@ def main() -> int:
     samples = []
     ncols = {}
 
-    def progress(k, steps):
+    def progress(k, steps, info):
         if k % 60000 == 0:
             samples.append((k, rss_mb()))
 

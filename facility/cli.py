@@ -59,6 +59,44 @@ def print_summary(s: dict, out=sys.stdout) -> None:
         print(f"  {k:<{width}}  {v}", file=out)
 
 
+class Progress:
+    """A one-line progress display on stderr for runs longer than a couple of seconds.
+
+    Only on a terminal; in paced mode it also shows the overrun count and the live
+    tracking error.
+    """
+
+    def __init__(self, duration_s: float, paced: bool, stream=sys.stderr, delay_s: float = 2.0) -> None:
+        self.duration_s = duration_s
+        self.paced = paced
+        self.stream = stream
+        self.enabled = stream.isatty()
+        self.t0 = time.monotonic()
+        self.delay_s = delay_s
+        self._last = 0.0
+        self.shown = False
+
+    def __call__(self, k: int, steps: int, info: dict) -> None:
+        now = time.monotonic()
+        if not self.enabled or now - self.t0 < self.delay_s or now - self._last < 0.2:
+            return
+        self._last = now
+        frac = k / steps
+        bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
+        rate = info["t_s"] / max(now - self.t0, 1e-9)
+        line = f"\r  [{bar}] {info['t_s']:7.2f}/{self.duration_s:g} s  x{rate:4.1f} real time  err {info['err_pos_mm']:7.3f} mm"
+        if self.paced:
+            line += f"  overruns {info['overruns']}"
+        self.stream.write(line)
+        self.stream.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
 def cmd_run(args) -> int:
     from facility.run import run_scenario
     from facility.scenario import load_scenario
@@ -70,7 +108,12 @@ def cmd_run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     text = path.read_text(encoding="utf-8")
     print(f"running {scn.name} ({scn.duration_s:g} s simulated) -> {out}", file=sys.stderr)
-    summary = run_scenario(scn, out, scenario_text=text, paced=args.paced, viewer_mode=args.viewer)
+    progress = Progress(scn.duration_s, args.paced)
+    try:
+        summary = run_scenario(scn, out, scenario_text=text, paced=args.paced, viewer_mode=args.viewer,
+                               progress=progress)
+    finally:
+        progress.close()
     summary.pop("_stage_ns", None)
     print_summary(summary)
     print(f"  wrote {out / 'summary.json'} and {out / 'trace.parquet'}")

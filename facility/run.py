@@ -91,11 +91,16 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
             old_handler = None
     clock = PacedClock(scn.dt_s) if paced else AsFastAsPossible()
 
+    i_err = columns.index("err_pos_x")
+
     def on_block(k):
         if viewer is not None:
             viewer.on_block(recorder, k)
         if progress is not None:
-            progress(k, steps)
+            last = recorder.current_block()[-1]
+            progress(k, steps, {"t_s": float(last[0]),
+                                "err_pos_mm": 1e3 * float(np.linalg.norm(last[i_err:i_err + 3])),
+                                "overruns": getattr(clock, "overruns", None)})
 
     try:
         res = run_loop(plant, setup.controller, setup.trajectory, steps, scn.dt_s, recorder, clock,
