@@ -9,7 +9,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["as_index", "torque_loop_into", "servo_into", "pose_chain_into"]
+from controllers.kernels import quat_wxyz_from_matrix_into
+
+__all__ = ["as_index", "torque_loop_into", "servo_into", "pose_chain_into", "momentum_form_advance",
+           "base_twist_from_momentum", "record_row_into", "warm_up"]
 
 
 def as_index(addresses) -> slice | np.ndarray:
@@ -80,3 +83,141 @@ def warm_up() -> None:
     servo_into(z, z, z, z, z, z, z, z, z.copy(), 0.001, z + 1, z.copy())
     pose_chain_into(np.eye(3), np.zeros(3), np.zeros(3), np.eye(3).ravel(), np.eye(3), np.zeros(3),
                     np.zeros(3), np.eye(3))
+    row = np.zeros(80)
+    record_row_into(row, 0.0, np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(3), np.array([1.0, 0, 0, 0]),
+                    np.zeros(3), np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), np.eye(3), z)
+    A = np.hstack([np.eye(6), np.zeros((6, 7))])
+    q1 = np.array([1.0, 0.0, 0.0, 0.0])
+    for has_h in (False, True):
+        momentum_form_advance(A, np.zeros(7), z, has_h, q1, z, np.zeros(3), np.zeros(3), 0.001, 1.0,
+                              q1.copy(), z.copy(), np.zeros(3), np.zeros(3), np.zeros(3))
+
+
+# ------------------------------------------------------------ virtual base (momentum form)
+@njit(cache=True)
+def _rotate(q, v, out):
+    """out = R(q) v for a unit quaternion q (wxyz)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    tx = 2.0 * (y * v[2] - z * v[1])
+    ty = 2.0 * (z * v[0] - x * v[2])
+    tz = 2.0 * (x * v[1] - y * v[0])
+    out[0] = v[0] + w * tx + (y * tz - z * ty)
+    out[1] = v[1] + w * ty + (z * tx - x * tz)
+    out[2] = v[2] + w * tz + (x * ty - y * tx)
+
+
+@njit(cache=True)
+def _integrate_quat(q_prev, w_body, dt, out):
+    """out = q_prev * exp(w_body dt) (body rates), normalized."""
+    th = np.sqrt(w_body[0] ** 2 + w_body[1] ** 2 + w_body[2] ** 2) * dt
+    if th > 1e-15:
+        s = np.sin(0.5 * th) / (th / dt)
+        c = np.cos(0.5 * th)
+    else:
+        s = 0.5 * dt
+        c = 1.0
+    bw, bx, by, bz = c, w_body[0] * s, w_body[1] * s, w_body[2] * s
+    aw, ax, ay, az = q_prev[0], q_prev[1], q_prev[2], q_prev[3]
+    out[0] = aw * bw - ax * bx - ay * by - az * bz
+    out[1] = aw * bx + ax * bw + ay * bz - az * by
+    out[2] = aw * by - ax * bz + ay * bw + az * bx
+    out[3] = aw * bz + ax * by - ay * bx + az * bw
+    n = np.sqrt(out[0] ** 2 + out[1] ** 2 + out[2] ** 2 + out[3] ** 2)
+    for i in range(4):
+        out[i] /= n
+
+
+@njit(cache=True)
+def _solve6(A, b, out):
+    """out = A^-1 b for a 6x6 A (Gaussian elimination with partial pivoting)."""
+    M = A.copy()
+    x = b.copy()
+    n = 6
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > abs(M[p, c]):
+                p = r
+        if p != c:
+            for k in range(n):
+                M[c, k], M[p, k] = M[p, k], M[c, k]
+            x[c], x[p] = x[p], x[c]
+        for r in range(c + 1, n):
+            f = M[r, c] / M[c, c]
+            for k in range(c, n):
+                M[r, k] -= f * M[c, k]
+            x[r] -= f * x[c]
+    for r in range(n - 1, -1, -1):
+        s = x[r]
+        for k in range(r + 1, n):
+            s -= M[r, k] * x[k]
+        x[r] = s / M[r, r]
+    out[:] = x
+
+
+@njit(cache=True)
+def base_twist_from_momentum(A, qd, h, quat, out):
+    """v_b (base axes) from A_G[:, :6] v_b = R^T h - A_G[:, 6:] qd at attitude ``quat``."""
+    rhs = np.empty(6)
+    qc = np.empty(4)
+    qc[0], qc[1], qc[2], qc[3] = quat[0], -quat[1], -quat[2], -quat[3]  # inertial -> base
+    _rotate(qc, h[:3], rhs[:3])
+    _rotate(qc, h[3:], rhs[3:])
+    for r in range(6):
+        s = rhs[r]
+        for c in range(qd.shape[0]):
+            s -= A[r, 6 + c] * qd[c]
+        rhs[r] = s
+    _solve6(A[:, :6], rhs, out)
+
+
+@njit(cache=True)
+def momentum_form_advance(A, qd, h, has_h, quat_prev, vb_prev, com_b, com_i, dt, mass,
+                          quat, vb, pos, lin, ang):
+    """One sample of the momentum form: attitude by the trapezoid on SO(3) (Heun's scheme
+    when the momentum is not zero, since the twist then depends on the attitude), the
+    position exact from the uniformly moving system COM, the twist in inertial axes."""
+    w_sum = np.empty(3)
+    if has_h:
+        _integrate_quat(quat_prev, vb_prev[3:], dt, quat)  # Euler-predicted attitude
+        base_twist_from_momentum(A, qd, h, quat, vb)
+        for i in range(3):
+            w_sum[i] = 0.5 * (vb_prev[3 + i] + vb[3 + i])
+        _integrate_quat(quat_prev, w_sum, dt, quat)
+        base_twist_from_momentum(A, qd, h, quat, vb)
+        for i in range(3):
+            com_i[i] += dt / mass * h[i]
+    else:
+        base_twist_from_momentum(A, qd, h, quat_prev, vb)  # h = 0: independent of the attitude
+        for i in range(3):
+            w_sum[i] = 0.5 * (vb_prev[3 + i] + vb[3 + i])
+        _integrate_quat(quat_prev, w_sum, dt, quat)
+    tmp = np.empty(3)
+    _rotate(quat, com_b, tmp)
+    for i in range(3):
+        pos[i] = com_i[i] - tmp[i]
+    _rotate(quat, vb[:3], lin)
+    _rotate(quat, vb[3:], ang)
+
+
+@njit(cache=True)
+def record_row_into(row, t_s, q, qd, tau, base_pos, base_quat, base_lin, base_ang, ee_pos, ee_rot,
+                    ref_pos, ref_rot, err):
+    """The first 55 columns of a trace row (facility.trace.trace_columns order)."""
+    row[0] = t_s
+    for i in range(7):
+        row[1 + i] = q[i]
+        row[8 + i] = qd[i]
+        row[15 + i] = tau[i]
+    for i in range(3):
+        row[22 + i] = base_pos[i]
+        row[29 + i] = base_lin[i]
+        row[32 + i] = base_ang[i]
+        row[35 + i] = ee_pos[i]
+        row[42 + i] = ref_pos[i]
+    for i in range(4):
+        row[25 + i] = base_quat[i]
+    quat_wxyz_from_matrix_into(ee_rot, row[38:42])
+    quat_wxyz_from_matrix_into(ref_rot, row[45:49])
+    for i in range(6):
+        row[49 + i] = err[i]

@@ -43,6 +43,7 @@ from scipy.linalg.lapack import dgesv, dposv
 
 from controllers.free_floating import ServicerState
 from facility.errors import ModelError
+from facility.kernels import momentum_form_advance
 
 __all__ = ["VirtualBaseIntegrator", "MODES"]
 
@@ -196,26 +197,16 @@ class VirtualBaseIntegrator:
         self._vb[:] = dgesv(A[:, :6], rhs)[2]
 
     def _advance_momentum(self, q_rad: np.ndarray, qd_radps: np.ndarray) -> None:
-        st, dt = self.state, self.dt_s
-        quat = st.base_quat_wxyz
+        # One compiled call (facility.kernels.momentum_form_advance) after Pinocchio's
+        # centroidal map: trapezoid on SO(3) for the attitude (Heun's scheme when h != 0,
+        # since the twist then depends on the attitude through R^T h), position exact
+        # from the uniformly moving system COM.
+        st = self.state
         self._centroidal_map(q_rad)
-        if self._has_momentum:
-            # The twist depends on the attitude through R^T h: evaluate it at the
-            # Euler-predicted attitude, integrate, then re-evaluate it at the result so
-            # the returned state carries exactly h (Heun's scheme on SO(3)).
-            np.copyto(quat, self._quat_prev)
-            mujoco.mju_quatIntegrate(quat, self._vb_prev[3:], dt)
-            self._twist_from_momentum(qd_radps, quat)
-            self._integrate_attitude()
-            self._twist_from_momentum(qd_radps, quat)
-        else:
-            self._twist_from_momentum(qd_radps, quat)
-            self._integrate_attitude()
-        # The system COM drifts uniformly with the linear momentum; the base follows it.
-        if self._has_momentum:
-            self._com_i += (dt / self.mass_kg) * self._h[:3]
-        mujoco.mju_rotVecQuat(self._vec3, self._com_b, quat)
-        np.subtract(self._com_i, self._vec3, out=st.base_pos_m)
+        momentum_form_advance(self._A, qd_radps, self._h, self._has_momentum, self._quat_prev,
+                              self._vb_prev, self._com_b, self._com_i, self.dt_s, self.mass_kg,
+                              st.base_quat_wxyz, self._vb, st.base_pos_m, st.base_lin_vel_mps,
+                              st.base_ang_vel_radps)
 
     def _advance_acceleration(self, q_rad: np.ndarray, qd_radps: np.ndarray) -> None:
         """eq. 1, first row: v_b' = -H_b^-1 (H_bm qdd + c_b), midpoint rule over the interval."""

@@ -6,10 +6,10 @@ import gc
 import time
 from dataclasses import dataclass, field
 
-import mujoco
 import numpy as np
 
 from controllers.base import Controller
+from facility.kernels import record_row_into
 from facility.plants.base import Plant
 from facility.trace import TraceRecorder
 
@@ -51,7 +51,6 @@ def run_loop(plant: Plant, controller: Controller, trajectory, steps: int, dt_s:
     n_extra = len(extra)
     flexible = plant.joints == "flexible"
     stage_ns = np.zeros((steps, len(STAGES)), dtype=np.int64) if profile else None
-    quat = np.zeros(4)
     perf = time.perf_counter_ns
     status = "ok"
     k = 0
@@ -79,21 +78,9 @@ def run_loop(plant: Plant, controller: Controller, trajectory, steps: int, dt_s:
             plant.step()
             t6 = perf()
             row = recorder.row()
-            row[0] = t_s
-            row[1:8] = meas.q_rad
-            row[8:15] = meas.qd_radps
-            row[15:22] = out.tau_Nm
-            row[22:25] = state.base_pos_m
-            row[25:29] = state.base_quat_wxyz
-            row[29:32] = state.base_lin_vel_mps
-            row[32:35] = state.base_ang_vel_radps
-            row[35:38] = out.ee_pos_m
-            mujoco.mju_mat2Quat(quat, out.ee_rot.ravel())
-            row[38:42] = quat
-            row[42:45] = ref.pos_m
-            mujoco.mju_mat2Quat(quat, ref.rot.ravel())
-            row[45:49] = quat
-            row[49:55] = out.error
+            record_row_into(row, t_s, meas.q_rad, meas.qd_radps, out.tau_Nm, state.base_pos_m,
+                            state.base_quat_wxyz, state.base_lin_vel_mps, state.base_ang_vel_radps,
+                            out.ee_pos_m, out.ee_rot, ref.pos_m, ref.rot, out.error)
             c = 55
             if flexible:
                 row[c:c + 7] = meas.theta_rad
