@@ -245,6 +245,9 @@ def build_parser() -> argparse.ArgumentParser:
     rc.set_defaults(func=cmd_recover)
 
     _add_analysis_commands(sub)  # compare, report, export
+    from facility.sweep import add_sweep_parser
+
+    add_sweep_parser(sub)
     return p
 
 

@@ -1,0 +1,145 @@
+"""One sweep case in a worker process: load, run, flatten the summary; never raise.
+
+``run_case`` is a top-level function of plain arguments, so any
+``concurrent.futures.Executor`` can run it: a local process pool or a Dask cluster's
+executor. It builds its own models (nothing is shared between cases) and writes the
+case's run folder: ``case.json`` (the overrides, then the result), ``summary.json`` and
+``trace.parquet`` from ``run_scenario``.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from facility.errors import FacilityError
+from facility.scenario import Scenario
+
+__all__ = ["run_case", "flatten_summary", "scenario_text", "load_done", "CASE_NAME"]
+
+CASE_NAME = "case.json"
+
+
+def scenario_text(scn: Scenario) -> str:
+    """The resolved scenario of a case as YAML (stored in the trace's metadata)."""
+    body = yaml.safe_dump(scn.model_dump(mode="json"), sort_keys=False)
+    return "# resolved sweep case: base scenario + set: + varied values\n" + body
+
+
+def scenario_sha256(scn: Scenario) -> str:
+    return hashlib.sha256(scenario_text(scn).encode()).hexdigest()
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def flatten_summary(summary: dict, prefix: str = "") -> dict[str, float | int | None]:
+    """Every numeric leaf of a summary as ``section.key``; number lists as ``key_1..key_n``.
+
+    Strings, booleans and keys starting with ``_`` are left out; ``None`` (a metric
+    whose window was empty) is kept so the column exists.
+    """
+    out: dict[str, Any] = {}
+    for key, value in summary.items():
+        if key.startswith("_"):
+            continue
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(flatten_summary(value, name + "."))
+        elif value is None or _is_number(value):
+            out[name] = value
+        elif isinstance(value, (list, tuple)) and value and all(v is None or _is_number(v) for v in value):
+            out.update({f"{name}_{i}": v for i, v in enumerate(value, start=1)})
+    return out
+
+
+def _one_line(text: str) -> str:
+    return "; ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+def _canonical(obj: Any) -> Any:
+    return json.loads(json.dumps(obj))
+
+
+def _write_json(path: Path, obj: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(obj, indent=2, allow_nan=True) + "\n")
+    tmp.replace(path)
+
+
+def run_case(scenario_path: str, overrides: dict, out_dir: str) -> dict:
+    """Run one case into ``out_dir``; return a small result dict, never raise.
+
+    Args:
+        scenario_path: base scenario file (absolute, so any worker finds it).
+        overrides: dotted.path -> value, as for ``load_scenario``.
+        out_dir: the case's run folder; its name is the case id.
+
+    Returns:
+        ``case_id``; ``status`` ("ok" or "failed"); ``run_status`` (the run's own
+        status, None if it never ran); ``error`` (why it failed, one line, or None);
+        ``wall_s`` (load + build + run); ``metrics`` (``flatten_summary``);
+        ``scenario_sha256``.
+    """
+    from facility.run import SUMMARY_NAME, run_scenario
+    from facility.scenario import load_scenario
+
+    t0 = time.perf_counter()
+    out = Path(out_dir)
+    result = {"case_id": out.name, "status": "failed", "run_status": None, "error": None,
+              "wall_s": None, "metrics": {}, "scenario_sha256": None}
+    record = None
+    try:
+        scn = load_scenario(scenario_path, copy.deepcopy(overrides))  # it mutates nested values
+        text = scenario_text(scn)
+        result["scenario_sha256"] = hashlib.sha256(text.encode()).hexdigest()
+        out.mkdir(parents=True, exist_ok=True)
+        (out / SUMMARY_NAME).unlink(missing_ok=True)  # a stale summary must not look finished
+        record = {"case_id": out.name, "scenario": str(scenario_path), "overrides": _canonical(overrides)}
+        _write_json(out / CASE_NAME, record)
+        summary = run_scenario(scn, out, scenario_text=text, handle_sigint=True)
+        status = summary["status"]
+        result.update(run_status=status, metrics=flatten_summary(summary),
+                      status="ok" if status == "ok" else "failed",
+                      error=None if status == "ok" else _one_line(status))
+    except FacilityError as exc:
+        result["error"] = _one_line(f"{type(exc).__name__}: {exc}")
+    except Exception as exc:  # noqa: BLE001 - a case never takes the sweep down
+        result["error"] = _one_line(f"{type(exc).__name__}: {exc}")
+    result["wall_s"] = time.perf_counter() - t0
+    if record is not None:
+        try:
+            _write_json(out / CASE_NAME, {**record, "result": result})
+        except OSError as exc:
+            result["error"] = result["error"] or _one_line(f"cannot write {CASE_NAME}: {exc}")
+    return result
+
+
+def load_done(case_dir: Path, overrides: dict, sha256: str) -> dict | None:
+    """The stored result of a finished case with these overrides and this scenario, else None.
+
+    Finished: ``summary.json`` exists, ``case.json`` holds a result for the same
+    overrides and resolved scenario, and the run was not interrupted.
+    """
+    from facility.run import SUMMARY_NAME
+
+    try:
+        record = json.loads((case_dir / CASE_NAME).read_text())
+    except (OSError, ValueError):
+        return None
+    result = record.get("result") if isinstance(record, dict) else None
+    if not isinstance(result, dict) or not (case_dir / SUMMARY_NAME).is_file():
+        return None
+    if record.get("overrides") != _canonical(overrides) or result.get("scenario_sha256") != sha256:
+        return None
+    if result.get("run_status") in (None, "interrupted"):
+        return None
+    return result
+
