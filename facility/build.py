@@ -10,7 +10,6 @@ from controllers.feedback_linearization import FeedbackLinearizationController
 from controllers.free_floating import FreeFloatingModel, ServicerState
 from controllers.jacobian_transpose import JacobianTransposeController
 from controllers.trajectory import MinimumJerkTrajectory, Waypoint
-from facility.joint_torque_loop import JointTorqueLoop
 from facility.models import JointParams, MountPose, SatelliteParams, pinocchio_servicer
 from facility.plants.reference import ReferencePlant
 from facility.scenario import Scenario
@@ -68,11 +67,7 @@ def build(scn: Scenario) -> Setup:
     q0 = np.deg2rad(np.asarray(scn.arm.q0_deg))
     tl = scn.arm.torque_loop
     if scn.plant == "reference":
-        probe = ReferencePlant(sat, mount, joints, q0, None if joints.kind == "rigid" else
-                               JointTorqueLoop(tl.kt, tl.dt_s, np.ones(7)), dt_s=scn.dt_s)
-        if probe.flexible:
-            probe.torque_loop.limit_Nm = probe.tau_limit_Nm.copy()
-        plant = probe
+        plant = ReferencePlant(sat, mount, joints, q0, (tl.kt, tl.dt_s), dt_s=scn.dt_s)
     else:
         from facility.plants.facility import FacilityPlant
 

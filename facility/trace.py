@@ -19,6 +19,7 @@ import pyarrow.parquet as pq
 __all__ = ["trace_columns", "TraceRecorder", "recover_journal", "JOURNAL_NAME", "TRACE_NAME", "COLUMN_UNITS"]
 
 JOURNAL_NAME = "journal.arrows"
+_JOURNAL_COLUMNS = "facility.columns"
 TRACE_NAME = "trace.parquet"
 _XYZ = ("x", "y", "z")
 _WXYZ = ("w", "x", "y", "z")
@@ -67,8 +68,13 @@ class TraceRecorder:
         self.columns = columns
         self.ncols = len(columns)
         self.flush_rows = int(flush_rows)
-        self.schema = pa.schema([pa.field(c, pa.float64()) for c in columns],
-                                metadata={k: str(v) for k, v in (metadata or {}).items()})
+        meta = {k: str(v) for k, v in (metadata or {}).items()}
+        self.schema = pa.schema([pa.field(c, pa.float64()) for c in columns], metadata=meta)
+        # The journal stores each block as one fixed-size-list column (a row per entry):
+        # one Arrow array per flush instead of one per channel (~20 us instead of ~400 us).
+        self._journal_schema = pa.schema(
+            [pa.field("rows", pa.list_(pa.float64(), self.ncols))],
+            metadata={**meta, _JOURNAL_COLUMNS: json.dumps(columns)})
         self._block = np.zeros((self.flush_rows, self.ncols))
         self._n = 0
         self._blocks: list[np.ndarray] = []
@@ -78,7 +84,7 @@ class TraceRecorder:
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
             self._sink = open(self.out_dir / JOURNAL_NAME, "wb")
-            self._writer = ipc.new_stream(self._sink, self.schema)
+            self._writer = ipc.new_stream(self._sink, self._journal_schema)
 
     def row(self) -> np.ndarray:
         """The next row to fill (a view; valid until the next call)."""
@@ -101,8 +107,8 @@ class TraceRecorder:
         block = self._block[: self._n].copy()
         self._blocks.append(block)
         if self._writer is not None:
-            self._writer.write_batch(pa.RecordBatch.from_arrays(
-                [pa.array(block[:, i]) for i in range(self.ncols)], schema=self.schema))
+            rows = pa.FixedSizeListArray.from_arrays(pa.array(block.ravel()), self.ncols)
+            self._writer.write_batch(pa.RecordBatch.from_arrays([rows], schema=self._journal_schema))
             self._sink.flush()
         self._n = 0
 
@@ -145,27 +151,28 @@ def recover_journal(run_dir: Path) -> tuple[Path, int]:
     Reads every complete record batch; a batch cut short by a crash is dropped.
     """
     run_dir = Path(run_dir)
-    batches = []
-    schema = None
+    blocks = []
     with open(run_dir / JOURNAL_NAME, "rb") as fh:
         try:
             reader = ipc.open_stream(fh)
-        except pa.ArrowInvalid as exc:
+        except (pa.ArrowInvalid, OSError) as exc:
             raise ValueError(f"{run_dir / JOURNAL_NAME}: not an Arrow stream ({exc})") from None
-        schema = reader.schema
+        meta = dict(reader.schema.metadata or {})
+        if _JOURNAL_COLUMNS.encode() not in meta:
+            raise ValueError(f"{run_dir / JOURNAL_NAME}: not a facility run journal (no column list)")
+        columns = json.loads(meta.pop(_JOURNAL_COLUMNS.encode()))
         while True:
             try:
-                batches.append(reader.read_next_batch())
+                batch = reader.read_next_batch()
             except StopIteration:
                 break
             except (pa.ArrowInvalid, OSError):
                 break  # truncated tail of a killed run
-    table = pa.Table.from_batches(batches, schema=schema)
-    arr = np.column_stack([table.column(i).to_numpy() for i in range(table.num_columns)]) if table.num_rows else np.zeros((0, len(schema)))
-    meta = dict(schema.metadata or {})
+            blocks.append(batch.column(0).flatten().to_numpy().reshape(-1, len(columns)))
+    arr = np.concatenate(blocks) if blocks else np.zeros((0, len(columns)))
     meta[b"recovered"] = b"true"
-    path = write_parquet(arr, schema.names, run_dir / TRACE_NAME, meta)
-    return path, table.num_rows
+    path = write_parquet(arr, columns, run_dir / TRACE_NAME, meta)
+    return path, len(arr)
 
 
 def read_trace(run_dir: Path) -> tuple[dict[str, np.ndarray], dict]:

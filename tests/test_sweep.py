@@ -21,6 +21,7 @@ import yaml
 from helpers import SCENARIO_DIR
 
 import facility.cli as facility_cli
+from facility.errors import ScenarioError
 from facility.scenario import load_scenario
 from facility.sweep import Progress, add_sweep_parser, flatten_summary, load_sweep, make_cases, run_sweep
 from facility.sweep.case import run_case
@@ -149,6 +150,29 @@ def test_example_sweeps_make_valid_scenarios(path):
     assert len(cases) >= 8
     for case in cases:
         load_scenario(sweep.scenario_path, case.overrides)  # raises on an invalid case
+
+
+def test_fast_case_validation_matches_load_scenario(tmp_path):
+    """The sweep validates cases on a copy of the parsed base; it must agree with load_scenario."""
+    spec = {"scenario": str(HIL_JT), "set": SHORT, "monte_carlo": {"seed": 5, "samples": 12, "fields": {
+        **MC_FIELDS,
+        "trajectory.waypoints.1.pos_offset_m": {"uniform": [[0, 0, 0], [0.05, 0.05, 0.05]]},
+        "satellite.inertia_kgm2": {"relative_uniform": 0.5},  # breaks the triangle inequality in some cases
+    }}}
+    sweep = load_sweep(write_sweep(tmp_path, spec))
+    outcomes = set()
+    for case in make_cases(sweep):
+        try:
+            expected = load_scenario(sweep.scenario_path, case.overrides)
+        except ScenarioError as exc:
+            with pytest.raises(ScenarioError) as got:
+                sweep.case_scenario(case.overrides)
+            assert str(got.value) == str(exc)
+            outcomes.add("invalid")
+        else:
+            assert sweep.case_scenario(case.overrides) == expected
+            outcomes.add("valid")
+    assert outcomes == {"valid", "invalid"}
 
 
 def test_flatten_summary_keeps_numbers_only():

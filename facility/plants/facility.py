@@ -27,16 +27,12 @@ from controllers.free_floating import ServicerState, quat_wxyz_to_matrix
 from facility.base_integrator import VirtualBaseIntegrator
 from facility.errors import SafetyStop
 from facility.gravity_comp import GravityCompensation
-from facility.joint_torque_loop import JointTorqueLoop
 from facility.kuka_ik import KukaCommandInterface, KukaIK, KukaKinematics
 from facility.models import (
-    JOINT_NAMES,
     KUKA_PREFIX,
     LWR_BASE_BODY,
     LWR_PREFIX,
-    MOTOR_NAMES,
     N_JOINTS,
-    SPRING_NAMES,
     JointParams,
     MountPose,
     SatelliteParams,
@@ -47,6 +43,7 @@ from facility.models import (
 )
 from facility.kernels import as_index, pose_chain_into, servo_into
 from facility.plants.base import Measurement, Plant
+from facility.plants.lwr_io import LwrIO
 
 __all__ = ["FacilityPlant", "KUKA_JOINTS"]
 
@@ -63,7 +60,8 @@ class FacilityPlant(Plant):
     name = "facility"
 
     def __init__(self, satellite: SatelliteParams, mount: MountPose, joints: JointParams,
-                 q0_rad: np.ndarray, torque_loop: JointTorqueLoop | None, cfg, dt_s: float = 0.001) -> None:
+                 q0_rad: np.ndarray, torque_loop_gains: tuple[float, float] | None, cfg,
+                 dt_s: float = 0.001) -> None:
         self.joints = joints.kind
         self.flexible = joints.kind == "flexible"
         self.cfg = cfg
@@ -73,20 +71,8 @@ class FacilityPlant(Plant):
         self.model = compile_spec(self.spec)
         self.data = mujoco.MjData(self.model)
         m = self.model
-        # --- LWR addresses
-        jid = [m.joint(LWR_PREFIX + n).id for n in JOINT_NAMES]
-        self._q_adr = as_index([m.jnt_qposadr[j] for j in jid])
-        self._v_adr = as_index([m.jnt_dofadr[j] for j in jid])
-        if self.flexible:
-            mid = [m.joint(LWR_PREFIX + n).id for n in MOTOR_NAMES]
-            self._th_adr = as_index([m.jnt_qposadr[j] for j in mid])
-            self._thd_adr = as_index([m.jnt_dofadr[j] for j in mid])
-            self._K = np.array([np.ravel(m.tendon_stiffness[m.tendon(LWR_PREFIX + n).id])[0] for n in SPRING_NAMES])
-            if torque_loop is None:
-                raise ValueError("flexible joints need a JointTorqueLoop")
-        self.torque_loop = torque_loop
-        self._lwr_act = as_index([m.actuator(LWR_PREFIX + n).id for n in MOTOR_NAMES])
-        self.tau_limit_Nm = m.actuator_ctrlrange[self._lwr_act, 1].copy()
+        self.lwr = LwrIO(m, self.flexible, torque_loop_gains if self.flexible else None)
+        self.tau_limit_Nm = self.lwr.tau_limit_Nm
         self._lwr_base_id = m.body(LWR_PREFIX + LWR_BASE_BODY).id
         # --- KUKA addresses
         kid = [m.joint(KUKA_PREFIX + n).id for n in KUKA_JOINTS]
@@ -123,11 +109,7 @@ class FacilityPlant(Plant):
     @classmethod
     def from_scenario(cls, scn, satellite, mount, joints, q0_rad):
         tl = scn.arm.torque_loop
-        loop = JointTorqueLoop(tl.kt, tl.dt_s, np.ones(N_JOINTS)) if joints.kind == "flexible" else None
-        plant = cls(satellite, mount, joints, q0_rad, loop, scn.facility, dt_s=scn.dt_s)
-        if loop is not None:
-            loop.limit_Nm = plant.tau_limit_Nm.copy()
-        return plant
+        return cls(satellite, mount, joints, q0_rad, (tl.kt, tl.dt_s), scn.facility, dt_s=scn.dt_s)
 
     def _kuka_home(self) -> np.ndarray:
         if self.cfg.kuka_home_deg is not None:
@@ -139,16 +121,14 @@ class FacilityPlant(Plant):
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         d.qpos[self._kq_adr] = self._q_kuka_home
-        d.qpos[self._q_adr] = q0_rad
-        if self.flexible:
-            d.qpos[self._th_adr] = q0_rad
+        self.lwr.place(d, q0_rad)
         self._servo_gains()
         # Start in static equilibrium: with gravity compensation on, the motors already
         # hold the arm, and on flexible joints the springs are pre-loaded by g(q0).
         mujoco.mj_forward(m, d)
         rot0 = d.xmat[self._lwr_base_id].reshape(3, 3)
         if self.flexible and self.gravity is not None:
-            d.qpos[self._th_adr] = q0_rad + self.gravity(q0_rad, rot0) / self._K
+            self.lwr.place(d, q0_rad, spring_torque_Nm=self.gravity(q0_rad, rot0))
             mujoco.mj_forward(m, d)
         self.T_lab_kukabase = _se3(d.xpos[self._kuka_base_id], d.xmat[self._kuka_base_id])
         T_lab_base0 = _se3(d.xpos[self._lwr_base_id], d.xmat[self._lwr_base_id])
@@ -185,19 +165,7 @@ class FacilityPlant(Plant):
     # ----------------------------------------------------------------- stages
     def sense(self) -> Measurement:
         d, meas = self.data, self.meas
-        meas.q_rad[:] = d.qpos[self._q_adr]
-        meas.qd_radps[:] = d.qvel[self._v_adr]
-        if self.flexible:
-            meas.theta_rad[:] = d.qpos[self._th_adr]
-            meas.thetad_radps[:] = d.qvel[self._thd_adr]
-            np.subtract(meas.theta_rad, meas.q_rad, out=meas.tau_sensor_Nm)
-            meas.tau_sensor_Nm *= self._K
-            np.subtract(meas.thetad_radps, meas.qd_radps, out=meas.tau_sensor_dot)
-            meas.tau_sensor_dot *= self._K
-        else:
-            meas.theta_rad[:] = meas.q_rad
-            meas.thetad_radps[:] = meas.qd_radps
-            meas.tau_sensor_Nm[:] = d.ctrl[self._lwr_act]
+        self.lwr.read(d, meas)
         self.kuka_q[:] = d.qpos[self._kq_adr]
         # The satellite pose implied by the LWR base in the lab, sampled with the sensors.
         pose_chain_into(self._R_il, self._p_il, d.xpos[self._lwr_base_id], d.xmat[self._lwr_base_id],
@@ -214,10 +182,7 @@ class FacilityPlant(Plant):
         tau_d[:] = tau_cmd_Nm
         if self.gravity is not None:
             tau_d += self.gravity(meas.q_rad, d.xmat[self._lwr_base_id].reshape(3, 3))
-        if self.flexible:
-            d.ctrl[self._lwr_act] = self.torque_loop(tau_d, meas.tau_sensor_Nm, meas.tau_sensor_dot)
-        else:
-            d.ctrl[self._lwr_act] = np.clip(tau_d, -self.tau_limit_Nm, self.tau_limit_Nm)
+        self.lwr.drive(d, tau_d, meas)
 
     def flange_target(self, state: ServicerState) -> pin.SE3:
         """Where the KUKA flange must be (KUKA base frame) for the virtual base ``state``."""

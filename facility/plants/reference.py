@@ -6,22 +6,9 @@ import mujoco
 import numpy as np
 
 from controllers.free_floating import ServicerState
-from facility.joint_torque_loop import JointTorqueLoop
-from facility.models import (
-    JOINT_NAMES,
-    LWR_PREFIX,
-    MOTOR_NAMES,
-    N_JOINTS,
-    SAT_BODY,
-    SPRING_NAMES,
-    JointParams,
-    MountPose,
-    SatelliteParams,
-    compile_spec,
-    servicer_spec,
-)
-from facility.kernels import as_index
+from facility.models import N_JOINTS, SAT_BODY, JointParams, MountPose, SatelliteParams, compile_spec, servicer_spec
 from facility.plants.base import Measurement, Plant
+from facility.plants.lwr_io import LwrIO
 
 __all__ = ["ReferencePlant"]
 
@@ -42,7 +29,7 @@ class ReferencePlant(Plant):
         mount: MountPose,
         joints: JointParams,
         q0_rad: np.ndarray,
-        torque_loop: JointTorqueLoop | None = None,
+        torque_loop_gains: tuple[float, float] | None = (2.0, 0.012),
         dt_s: float = 0.001,
     ) -> None:
         self.joints = joints.kind
@@ -51,20 +38,9 @@ class ReferencePlant(Plant):
         self.model = compile_spec(self.spec)
         self.data = mujoco.MjData(self.model)
         m = self.model
-        jid = [m.joint(LWR_PREFIX + n).id for n in JOINT_NAMES]
-        self._q_adr = as_index([m.jnt_qposadr[j] for j in jid])
-        self._v_adr = as_index([m.jnt_dofadr[j] for j in jid])
         self.flexible = joints.kind == "flexible"
-        if self.flexible:
-            mid = [m.joint(LWR_PREFIX + n).id for n in MOTOR_NAMES]
-            self._th_adr = as_index([m.jnt_qposadr[j] for j in mid])
-            self._thd_adr = as_index([m.jnt_dofadr[j] for j in mid])
-            self._K = np.array([np.ravel(m.tendon_stiffness[m.tendon(LWR_PREFIX + n).id])[0] for n in SPRING_NAMES])
-            self._D = np.array([np.ravel(m.tendon_damping[m.tendon(LWR_PREFIX + n).id])[0] for n in SPRING_NAMES])
-            if torque_loop is None:
-                raise ValueError("flexible joints need a JointTorqueLoop")
-        self.torque_loop = torque_loop
-        self.tau_limit_Nm = m.actuator_ctrlrange[:, 1].copy()
+        self.lwr = LwrIO(m, self.flexible, torque_loop_gains if self.flexible else None)
+        self.tau_limit_Nm = self.lwr.tau_limit_Nm
         sat = m.body(SAT_BODY)
         self._free_q = m.jnt_qposadr[sat.jntadr[0]]
         self._free_v = m.jnt_dofadr[sat.jntadr[0]]
@@ -76,28 +52,12 @@ class ReferencePlant(Plant):
         """Satellite at the origin, at rest, arm at q0; rotors (if any) at theta = q0."""
         d = self.data
         mujoco.mj_resetData(self.model, d)
-        d.qpos[self._q_adr] = q0_rad
-        if self.flexible:
-            d.qpos[self._th_adr] = q0_rad
+        self.lwr.place(d, q0_rad)
         mujoco.mj_forward(self.model, d)
 
     # ----------------------------------------------------------------- stages
     def sense(self) -> Measurement:
-        d, meas = self.data, self.meas
-        meas.q_rad[:] = d.qpos[self._q_adr]
-        meas.qd_radps[:] = d.qvel[self._v_adr]
-        if self.flexible:
-            meas.theta_rad[:] = d.qpos[self._th_adr]
-            meas.thetad_radps[:] = d.qvel[self._thd_adr]
-            np.subtract(meas.theta_rad, meas.q_rad, out=meas.tau_sensor_Nm)
-            meas.tau_sensor_Nm *= self._K
-            np.subtract(meas.thetad_radps, meas.qd_radps, out=meas.tau_sensor_dot)
-            meas.tau_sensor_dot *= self._K
-        else:
-            meas.theta_rad[:] = meas.q_rad
-            meas.thetad_radps[:] = meas.qd_radps
-            meas.tau_sensor_Nm[:] = d.ctrl
-        return meas
+        return self.lwr.read(self.data, self.meas)
 
     def base_state(self, meas: Measurement, t_s: float) -> ServicerState:
         d = self.data
@@ -116,12 +76,7 @@ class ReferencePlant(Plant):
         )
 
     def actuate(self, tau_cmd_Nm: np.ndarray) -> None:
-        d = self.data
-        if self.flexible:
-            meas = self.meas
-            d.ctrl[:] = self.torque_loop(tau_cmd_Nm, meas.tau_sensor_Nm, meas.tau_sensor_dot)
-        else:
-            np.clip(tau_cmd_Nm, -self.tau_limit_Nm, self.tau_limit_Nm, out=d.ctrl)
+        self.lwr.drive(self.data, tau_cmd_Nm, self.meas)
 
     def step(self) -> None:
         mujoco.mj_step(self.model, self.data)

@@ -33,7 +33,8 @@ def scenario_text(scn: Scenario) -> str:
 
 
 def scenario_sha256(scn: Scenario) -> str:
-    return hashlib.sha256(scenario_text(scn).encode()).hexdigest()
+    """SHA-256 of the resolved scenario (its JSON form): equal scenarios, equal hashes."""
+    return hashlib.sha256(json.dumps(scn.model_dump(mode="json"), sort_keys=True).encode()).hexdigest()
 
 
 def _is_number(x) -> bool:
@@ -99,7 +100,7 @@ def run_case(scenario_path: str, overrides: dict, out_dir: str) -> dict:
     try:
         scn = load_scenario(scenario_path, copy.deepcopy(overrides))  # it mutates nested values
         text = scenario_text(scn)
-        result["scenario_sha256"] = hashlib.sha256(text.encode()).hexdigest()
+        result["scenario_sha256"] = scenario_sha256(scn)
         out.mkdir(parents=True, exist_ok=True)
         (out / SUMMARY_NAME).unlink(missing_ok=True)  # a stale summary must not look finished
         record = {"case_id": out.name, "scenario": str(scenario_path), "overrides": _canonical(overrides)}

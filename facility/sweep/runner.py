@@ -10,7 +10,6 @@ forked from a parent that already holds them), or e.g. a Dask cluster's
 
 from __future__ import annotations
 
-import copy
 import json
 import multiprocessing
 import os
@@ -23,7 +22,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from facility.errors import ScenarioError
-from facility.scenario import load_scenario
 from facility.sweep.case import _one_line, load_done, run_case, scenario_sha256
 from facility.sweep.progress import Progress
 from facility.sweep.sampling import Case, make_cases
@@ -106,8 +104,7 @@ def _plan(sweep: Sweep, cases: list[Case], out_dir: Path) -> tuple[dict, set, li
     results, reused, todo = {}, set(), []
     for case in cases:
         try:
-            # load_scenario writes override values into the data it validates; keep ours intact
-            scn = load_scenario(sweep.scenario_path, copy.deepcopy(case.overrides))
+            scn = sweep.case_scenario(case.overrides)
         except ScenarioError as exc:
             results[case.case_id] = _invalid(exc)
             continue

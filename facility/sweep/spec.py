@@ -20,6 +20,7 @@ Unknown keys are rejected; every error names file, line and field, all at once.
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import math
 from dataclasses import dataclass
@@ -30,7 +31,7 @@ import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
 from facility.errors import ScenarioError
-from facility.scenario import Scenario, _parse, _read, _split_dotted, load_scenario
+from facility.scenario import Scenario, _parse, _read, _set_dotted, _split_dotted, load_scenario
 
 __all__ = ["SweepError", "SweepSpec", "MonteCarloSpec", "Distribution", "Sweep", "load_sweep", "value_at"]
 
@@ -176,6 +177,25 @@ class Sweep:
     @property
     def sha256(self) -> str:
         return hashlib.sha256(self.text.encode()).hexdigest()
+
+    @functools.cached_property
+    def _base_data(self) -> dict:
+        return self.base.model_dump(mode="json")
+
+    def case_scenario(self, overrides: dict) -> Scenario:
+        """The scenario of a case: what ``load_scenario(scenario_path, overrides)`` returns.
+
+        Applies the overrides to a copy of the validated base instead of parsing the
+        YAML files again (~0.5 ms a case instead of ~10 ms). If that copy is invalid,
+        load_scenario itself validates the case, so the error names file, line and field.
+        """
+        data = copy.deepcopy(self._base_data)
+        try:
+            for dotted, value in overrides.items():
+                _set_dotted(data, dotted, copy.deepcopy(value))
+            return Scenario.model_validate(data)
+        except (ScenarioError, ValidationError):
+            return load_scenario(self.scenario_path, copy.deepcopy(overrides))
 
 
 def value_at(model: Any, dotted: str) -> Any:
