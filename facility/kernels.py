@@ -12,7 +12,7 @@ from numba import njit
 from controllers.kernels import quat_wxyz_from_matrix_into
 
 __all__ = ["as_index", "torque_loop_into", "servo_into", "pose_chain_into", "momentum_form_advance",
-           "base_twist_from_momentum", "record_row_into", "warm_up"]
+           "base_twist_from_momentum", "record_row_into", "solve6", "warm_up"]
 
 
 def as_index(addresses) -> slice | np.ndarray:
@@ -83,6 +83,7 @@ def warm_up() -> None:
     servo_into(z, z, z, z, z, z, z, z, z.copy(), 0.001, z + 1, z.copy())
     pose_chain_into(np.eye(3), np.zeros(3), np.zeros(3), np.eye(3).ravel(), np.eye(3), np.zeros(3),
                     np.zeros(3), np.eye(3))
+    solve6(np.eye(6), z, z.copy())
     row = np.zeros(80)
     record_row_into(row, 0.0, np.zeros(7), np.zeros(7), np.zeros(7), np.zeros(3), np.array([1.0, 0, 0, 0]),
                     np.zeros(3), np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), np.eye(3), z)
@@ -153,6 +154,12 @@ def _solve6(A, b, out):
             s -= M[r, k] * x[k]
         x[r] = s / M[r, r]
     out[:] = x
+
+
+@njit(cache=True)
+def solve6(A, b, out):
+    """out = A^-1 b for a 6x6 A (public name of the 6x6 solver)."""
+    _solve6(A, b, out)
 
 
 @njit(cache=True)

@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from facility.errors import ModelError, SafetyStop
+from facility.kernels import solve6
 from facility.kuka_ik.limits import KUKA_JOINT_NAMES, KUKA_SPEED_LIMITS_DEG_S, JointLimits
 
 __all__ = [
@@ -154,6 +155,7 @@ class KukaIK:
         self._q = np.zeros(n)
         self._A = np.zeros((n, n))
         self._diag = self._A.reshape(-1)[:: n + 1]  # view on the diagonal of _A
+        self._dq = np.zeros(n)
         self.last = IKStats(0, math.nan, math.nan)
 
     def solve(self, T_target: pin.SE3, q_warm: np.ndarray) -> np.ndarray:
@@ -172,7 +174,7 @@ class KukaIK:
         """
         s = self.settings
         model, data, fid = self.kin.model, self.kin.data, self.kin.frame_id
-        q, A, diag = self._q, self._A, self._diag
+        q, A, diag, dq = self._q, self._A, self._diag, self._dq
         q[:] = q_warm
         for it in range(s.max_iterations + 1):
             pin.computeJointJacobians(model, data, q)  # also the forward kinematics
@@ -195,7 +197,7 @@ class KukaIK:
             J = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
             np.dot(J.T, J, out=A)
             diag += s.damping_floor + s.damping_gain * (e @ e)
-            dq = np.linalg.solve(A, J.T @ e)
+            solve6(A, J.T @ e, dq)  # compiled 6x6 solve: np.linalg.solve costs ~10 us here
             step = np.abs(dq).max()
             if step > s.max_step_rad:
                 dq *= s.max_step_rad / step

@@ -194,8 +194,11 @@ class FacilityPlant(Plant):
         if self.cmd.is_send_cycle(k):  # IK at the KUKA period
             q_cmd = self.ik.solve(self.flange_target(self._state), self._q_warm)
             self.kin.check_velocity(self._q_prev_cmd, q_cmd, self.cmd.period_cycles * self.dt_s)
+            # Warm start of the next solve: the last two solutions extrapolated, as the
+            # base moves smoothly (most solves then converge in one iteration or none).
+            np.multiply(q_cmd, 2.0, out=self._q_warm)
+            self._q_warm -= self._q_prev_cmd
             self._q_prev_cmd[:] = q_cmd
-            self._q_warm[:] = q_cmd
             self.cmd.push(k, q_cmd)
         q_c, qd_c = self.cmd.current(k)
         self.kuka_q_cmd[:] = q_c
