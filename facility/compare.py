@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from facility.errors import FacilityError
+from facility.errors import RunDirError
 from facility.summary import quat_angle_deg
 from facility.trace import JOURNAL_NAME, TRACE_NAME, read_trace
 
@@ -31,12 +31,6 @@ __all__ = ["RunDirError", "RunData", "load_run", "Group", "GROUPS", "Row", "Comp
 COMPARE_NAME = "compare.json"
 _XYZ = ("x", "y", "z")
 _WXYZ = ("w", "x", "y", "z")
-
-
-class RunDirError(FacilityError):
-    """A run folder is missing, has no readable trace, or cannot be compared as asked."""
-
-    exit_code = 2
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,12 @@ class ModelError(FacilityError):
     exit_code = 2
 
 
+class RunDirError(FacilityError):
+    """A run folder is missing, has no readable trace, or cannot be used as asked."""
+
+    exit_code = 2
+
+
 class SafetyStop(FacilityError):
     """A run stopped because a limit would be (or was) violated."""
 
