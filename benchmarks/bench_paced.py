@@ -4,7 +4,8 @@
 
 Prints the lateness of each cycle's start against its absolute deadline (p50, p99,
 p99.9, max), the slack left before each deadline, the overrun count, and which of the
-real-time settings the OS granted (SCHED_FIFO, 1 ns timer slack). Run it on an idle
+real-time settings were requested and granted, for each pacing strategy (spin,
+sleep-spin; see facility/rt_loop/clock.py). Run it on an idle
 machine: other load shows up directly in the figures.
 """
 
@@ -30,19 +31,26 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "paper_hil_jt.yaml"))
+    ap.add_argument("--pacing", default="spin,sleep-spin", help="strategies to run, comma-separated")
     args = ap.parse_args()
+    for strategy in args.pacing.split(","):
+        run_one(args, strategy)
+    return 0
+
+
+def run_one(args, strategy: str) -> None:
     scn = load_scenario(args.scenario).model_copy(update={"duration_s": args.seconds})
     setup = build(scn)
     warm_up()
     plant = setup.plant
     rec = TraceRecorder(trace_columns(plant.joints == "flexible", plant.extra_channels()), None)
-    clock = PacedClock(scn.dt_s)
+    clock = PacedClock(scn.dt_s, strategy=strategy)
     steps = int(round(scn.duration_s / scn.dt_s))
     res = run_loop(plant, setup.controller, setup.trajectory, steps, scn.dt_s, rec, clock)
     late = np.asarray(clock.lateness_ns, float) / 1e3
     slack = np.asarray(clock.slack_ns[1:], float) / 1e3
     cyc = rec.array()[:, -1]
-    print(f"{scn.name}: {res.steps_done} cycles paced at {scn.dt_s * 1e3:g} ms, status {res.status}")
+    print(f"{scn.name}: {res.steps_done} cycles paced at {scn.dt_s * 1e3:g} ms ({strategy}), status {res.status}")
     print(f"  OS granted: {clock.granted}")
     print("  cycle-start lateness vs absolute deadline [us]: "
           f"p50 {np.percentile(late, 50):.1f}  p99 {np.percentile(late, 99):.1f}  "
@@ -51,8 +59,7 @@ def main() -> int:
           f"p1 {np.percentile(slack, 1):.1f}  min {slack.min():.1f}")
     print(f"  cycle compute [us]: p50 {np.percentile(cyc, 50):.1f}  p99 {np.percentile(cyc, 99):.1f}  max {cyc.max():.1f}")
     print(f"  overruns (> {clock.overrun_tol_ns / 1e3:g} us late or past the deadline): {clock.overruns}; "
-          f"cycles later than 500 us: {(late > 500).sum()}")
-    return 0
+          f"cycles later than 500 us: {(late > 500).sum()}\n")
 
 
 if __name__ == "__main__":

@@ -111,7 +111,7 @@ def cmd_run(args) -> int:
     progress = Progress(scn.duration_s, args.paced)
     try:
         summary = run_scenario(scn, out, scenario_text=text, paced=args.paced, viewer_mode=args.viewer,
-                               progress=progress)
+                               progress=progress, pacing=args.pacing)
     finally:
         progress.close()
     summary.pop("_stage_ns", None)
@@ -225,6 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="scenario YAML file")
     r.add_argument("--out", help="output folder (default: runs/<name>-<time>)")
     r.add_argument("--paced", action="store_true", help="pace the loop to the wall clock")
+    r.add_argument("--pacing", choices=["spin", "sleep-spin"], default="spin",
+                   help="with --paced: busy-wait each deadline (default; keeps the core hot) or sleep "
+                        "then spin under SCHED_FIFO (kinder to other work)")
     r.add_argument("--set", action="append", metavar="dotted.path=value", help="override a scenario field (repeatable)")
     r.add_argument("--viewer", choices=["save", "spawn", "web", "none"], default="save",  # --- viewer
                    help="rerun viewer: save run.rrd (default), spawn the native viewer, "

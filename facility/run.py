@@ -43,7 +43,7 @@ def _version() -> str:
 
 def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", paced: bool = False,
                  profile: bool = False, viewer=None, progress=None, handle_sigint: bool = True,
-                 viewer_mode: str = "none") -> dict:
+                 viewer_mode: str = "none", pacing: str = "spin") -> dict:
     """Run ``scn``; write trace.parquet and summary.json into ``out_dir`` (if given).
 
     ``viewer_mode`` ("save", "spawn", "web", "none") builds a ``facility.viewer.RunViewer``
@@ -89,7 +89,7 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
             old_handler = signal.signal(signal.SIGINT, _on_sigint)
         except ValueError:  # not the main thread
             old_handler = None
-    clock = PacedClock(scn.dt_s) if paced else AsFastAsPossible()
+    clock = PacedClock(scn.dt_s, strategy=pacing) if paced else AsFastAsPossible()
 
     i_err = columns.index("err_pos_x")
 

@@ -27,21 +27,37 @@ class AsFastAsPossible:
         return {"clock": "as_fast_as_possible"}
 
 
+PACING = ("spin", "sleep-spin")
+
+
 class PacedClock:
     """Cycle k starts at t0 + k * period (absolute deadlines: no drift).
 
-    Sleeps until ``spin_s`` before the deadline, then spins. Slack is the time left
-    before a deadline when the previous cycle's work is done; an overrun is a cycle
-    whose work ran past its deadline (slack < 0) or that started more than
-    ``overrun_tol_s`` late. Asks the OS for SCHED_FIFO and 1 ns timer slack and says which
-    it granted.
+    Two strategies, both on absolute deadlines:
+
+    * ``"spin"`` (default): busy-wait for the deadline under the normal scheduler. The
+      core stays hot; on the 2-core VM this project is measured on it gave 7 overruns
+      in 10 s and a 128 us median cycle, against 135 and 260 us for sleep-spin.
+    * ``"sleep-spin"``: sleep until ``spin_s`` before the deadline, then spin, with
+      SCHED_FIFO and 1 ns timer slack requested. Kinder to other work on the machine;
+      after each sleep the caches are cold (the cycle's compute doubles here), and
+      spinning long under SCHED_FIFO runs into the kernel's real-time throttling.
+
+    Slack is the time left before a deadline when the previous cycle's work is done; an
+    overrun is a cycle whose work ran past its deadline (slack < 0) or that started more
+    than ``overrun_tol_s`` late. ``granted`` says which OS settings were requested and
+    granted.
     """
 
     paced = True
 
-    def __init__(self, period_s: float, spin_s: float = 200e-6, overrun_tol_s: float = 500e-6) -> None:
+    def __init__(self, period_s: float, strategy: str = "spin", spin_s: float = 200e-6,
+                 overrun_tol_s: float = 500e-6) -> None:
+        if strategy not in PACING:
+            raise ValueError(f"{strategy=} is unknown; choose one of {list(PACING)}")
+        self.strategy = strategy
         self.period_ns = int(round(period_s * 1e9))
-        self.spin_ns = int(spin_s * 1e9)
+        self.spin_ns = self.period_ns if strategy == "spin" else int(spin_s * 1e9)
         self.overrun_tol_ns = int(overrun_tol_s * 1e9)
         self.granted: dict[str, bool] = {}
         self.lateness_ns: list[int] = []
@@ -49,10 +65,14 @@ class PacedClock:
         self.overruns = 0
 
     def start(self) -> None:
-        self.granted["timer_slack_1ns"] = _set_timer_slack(1)
         self._old_policy = os.sched_getscheduler(0) if hasattr(os, "sched_getscheduler") else None
         self._old_param = os.sched_getparam(0) if self._old_policy is not None else None
-        self.granted["sched_fifo"] = _set_fifo()
+        if self.strategy == "sleep-spin":
+            self.granted["timer_slack_1ns"] = _set_timer_slack(1)
+            self.granted["sched_fifo"] = _set_fifo()
+        else:
+            self.granted = {"sched_fifo": False, "note": "not requested: busy-waiting under SCHED_FIFO "
+                            "is throttled by the kernel (sched_rt_runtime_us)"}
         self.t0 = time.perf_counter_ns()
 
     def stop(self) -> None:
@@ -86,6 +106,7 @@ class PacedClock:
         slack = np.asarray(self.slack_ns[1:] or [0], float) / 1e3
         return {
             "clock": "paced",
+            "strategy": self.strategy,
             "period_us": self.period_ns / 1e3,
             "overruns": int(self.overruns),
             "overrun_threshold_us": self.overrun_tol_ns / 1e3,
