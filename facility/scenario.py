@@ -11,6 +11,7 @@ the line and the field path, all errors at once, one per line::
 
 from __future__ import annotations
 
+import copy
 import math
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
@@ -369,9 +370,9 @@ def _set_dotted(data: dict, dotted: str, value: Any) -> None:
         node = node.setdefault(p, {})
     last = parts[-1]
     if isinstance(node, list) and isinstance(last, int) and last < len(node):
-        node[last] = value
+        node[last] = copy.deepcopy(value)  # the caller keeps its value unchanged
     elif isinstance(node, dict):
-        node[last] = value
+        node[last] = copy.deepcopy(value)
     else:
         raise ScenarioError(f"--set {dotted}: cannot set {last!r} here")
 
