@@ -79,7 +79,7 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
         "dt_s": scn.dt_s,
         "frames": "inertial frame for base_*, ee_*, ref_*, err_*; quaternions wxyz",
     }
-    recorder = TraceRecorder(columns, out_dir, flush_rows=100, metadata=meta)
+    recorder = TraceRecorder(columns, out_dir, flush_rows=100, metadata=meta, capacity_rows=steps)
     stop = StopRequest()
     old_handler = None
     if handle_sigint:

@@ -61,10 +61,14 @@ COLUMN_UNITS = _unit
 
 
 class TraceRecorder:
-    """Preallocated row blocks, journaled to Arrow IPC every ``flush_rows`` rows."""
+    """All rows in one array (grown by doubling, or sized up front with ``capacity_rows``),
+    journaled to Arrow IPC every ``flush_rows`` rows.
+
+    Rows are written in place: no per-block copies, and the trace exists once in memory.
+    """
 
     def __init__(self, columns: list[str], out_dir: Path | None, flush_rows: int = 100,
-                 metadata: dict[str, str] | None = None) -> None:
+                 metadata: dict[str, str] | None = None, capacity_rows: int = 0) -> None:
         self.columns = columns
         self.ncols = len(columns)
         self.flush_rows = int(flush_rows)
@@ -75,9 +79,10 @@ class TraceRecorder:
         self._journal_schema = pa.schema(
             [pa.field("rows", pa.list_(pa.float64(), self.ncols))],
             metadata={**meta, _JOURNAL_COLUMNS: json.dumps(columns)})
-        self._block = np.zeros((self.flush_rows, self.ncols))
-        self._n = 0
-        self._blocks: list[np.ndarray] = []
+        # np.zeros maps pages lazily: a large capacity costs memory only as rows arrive.
+        self._data = np.zeros((max(int(capacity_rows), self.flush_rows), self.ncols))
+        self._n = 0  # rows written
+        self._flushed = 0  # rows journaled
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self._sink = None
         self._writer = None
@@ -87,39 +92,38 @@ class TraceRecorder:
             self._writer = ipc.new_stream(self._sink, self._journal_schema)
 
     def row(self) -> np.ndarray:
-        """The next row to fill (a view; valid until the next call)."""
-        if self._n == self.flush_rows:
+        """The next row to fill (a view into the trace)."""
+        if self._n - self._flushed == self.flush_rows:
             self.flush()
-        r = self._block[self._n]
+        if self._n == len(self._data):
+            grown = np.zeros((2 * len(self._data), self.ncols))
+            grown[: self._n] = self._data
+            self._data = grown
+        r = self._data[self._n]
         self._n += 1
         return r
 
     def current_block(self) -> np.ndarray:
-        """Rows of the block being filled (full when the loop's ``on_block`` hook runs).
+        """Rows not journaled yet (a full block when the loop's ``on_block`` hook runs).
 
-        A view, valid until the next ``row()``; the viewer copies what it keeps.
+        A view; the viewer copies what it keeps.
         """
-        return self._block[: self._n]
+        return self._data[self._flushed : self._n]
 
     def flush(self) -> None:
-        if self._n == 0:
+        if self._n == self._flushed:
             return
-        block = self._block[: self._n].copy()
-        self._blocks.append(block)
         if self._writer is not None:
+            block = self._data[self._flushed : self._n]
             rows = pa.FixedSizeListArray.from_arrays(pa.array(block.ravel()), self.ncols)
             self._writer.write_batch(pa.RecordBatch.from_arrays([rows], schema=self._journal_schema))
             self._sink.flush()
-        self._n = 0
+        self._flushed = self._n
 
     def array(self) -> np.ndarray:
-        """Every row recorded so far (rows x columns)."""
+        """Every row recorded so far (rows x columns; a view)."""
         self.flush()
-        if not self._blocks:
-            return np.zeros((0, self.ncols))
-        if len(self._blocks) > 1:
-            self._blocks = [np.concatenate(self._blocks)]
-        return self._blocks[0]
+        return self._data[: self._n]
 
     def close(self, metadata: dict[str, str] | None = None) -> Path | None:
         """Write trace.parquet (with metadata) and close the journal."""
@@ -135,12 +139,18 @@ class TraceRecorder:
         return write_parquet(arr, self.columns, self.out_dir / TRACE_NAME, meta)
 
 
-def write_parquet(arr: np.ndarray, columns: list[str], path: Path, metadata: dict) -> Path:
+def write_parquet(arr: np.ndarray, columns: list[str], path: Path, metadata: dict,
+                  row_group_rows: int = 65536) -> Path:
+    """Write rows x columns to Parquet in row groups, so the copy Arrow needs stays small
+    (a long run's trace is not duplicated in memory while it is written)."""
     fields = [pa.field(c, pa.float64(), metadata={"unit": _unit(c)}) for c in columns]
     schema = pa.schema(fields, metadata=metadata)
-    table = pa.Table.from_arrays([pa.array(arr[:, i]) for i in range(len(columns))], schema=schema)
     tmp = path.with_suffix(".parquet.tmp")
-    pq.write_table(table, tmp)
+    with pq.ParquetWriter(tmp, schema) as writer:
+        for start in range(0, max(len(arr), 1), row_group_rows):
+            part = arr[start:start + row_group_rows]
+            writer.write_table(pa.Table.from_arrays([pa.array(part[:, i]) for i in range(len(columns))],
+                                                    schema=schema))
     tmp.replace(path)
     return path
 
