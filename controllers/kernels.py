@@ -122,23 +122,28 @@ def _task_terms(J_star, L_s, gamma):
 
 
 @njit(cache=True)
+def _joint_torque_into(J_star, w, gamma, tau):
+    """tau = J*^T w + Gamma: the task wrench w (null-space part folded in) plus Gamma."""
+    for i in range(J_star.shape[1]):
+        s = gamma[i]
+        for r in range(6):
+            s += J_star[r, i] * w[r]
+        tau[i] = s
+
+
+@njit(cache=True)
 def jacobian_transpose_law(J_star, L_s, ee_twist, ref_twist, dx, kp, kd, dn, qd, tau):
     """eq. 8 with eq. 11: tau = J*^T F + (I - J*^T J_bar^T) Gamma, Gamma = -D_n qd.
 
     F = -(K_P dx + K_D (x_e' - x_t')) with dx current - target; J_bar^T Gamma
     = Lambda J* H*^-1 Gamma.
     """
-    n = J_star.shape[1]
     gamma = -dn * qd
     L_lam, y = _task_terms(J_star, L_s, gamma)
     w = _chol_solve_vec(L_lam, y)  # Lambda J* H*^-1 Gamma
     for r in range(6):
         w[r] = -(kp[r] * dx[r] + kd[r] * (ee_twist[r] - ref_twist[r])) - w[r]
-    for i in range(n):
-        s = gamma[i]
-        for r in range(6):
-            s += J_star[r, i] * w[r]
-        tau[i] = s
+    _joint_torque_into(J_star, w, gamma, tau)
 
 
 @njit(cache=True)
@@ -150,7 +155,6 @@ def feedback_linearization_law(J_star, L_s, M, nle, J, drift, ee_twist, ref_twis
     is J' v (the classical acceleration at zero joint acceleration, from Pinocchio).
     u = x_t'' - M_d^-1 (K_p dx + K_d dx').
     """
-    n = J_star.shape[1]
     gamma = -dn * qd
     L_lam, y = _task_terms(J_star, L_s, gamma)
     L_M = _cholesky(M)
@@ -163,11 +167,7 @@ def feedback_linearization_law(J_star, L_s, M, nle, J, drift, ee_twist, ref_twis
         u = ref_accel[r] - m_inv[r] * (kp[r] * dx[r] + kd[r] * (ee_twist[r] - ref_twist[r]))
         rhs[r] = u - mu - y[r]
     w = _chol_solve_vec(L_lam, rhs)
-    for i in range(n):
-        s = gamma[i]
-        for r in range(6):
-            s += J_star[r, i] * w[r]
-        tau[i] = s
+    _joint_torque_into(J_star, w, gamma, tau)
 
 
 @njit(cache=True)

@@ -28,15 +28,16 @@ def as_index(addresses) -> slice | np.ndarray:
 
 
 @njit(cache=True)
+def _saturate(x, limit):
+    return limit if x > limit else (-limit if x < -limit else x)
+
+
+@njit(cache=True)
 def torque_loop_into(tau_d, tau_s, tau_s_dot, kt, dt, limit, out):
     """tau_m = tau_d + k_t (tau_d - tau_s) - d_t tau_s', saturated at +-limit."""
     for i in range(tau_d.shape[0]):
         x = tau_d[i] + kt * (tau_d[i] - tau_s[i]) - dt * tau_s_dot[i]
-        if x > limit[i]:
-            x = limit[i]
-        elif x < -limit[i]:
-            x = -limit[i]
-        out[i] = x
+        out[i] = _saturate(x, limit[i])
 
 
 @njit(cache=True)
@@ -49,11 +50,7 @@ def servo_into(q_cmd, qd_cmd, q, qd, bias, kp, kd, ki, integral, dt, limit, out)
         e = q_cmd[i] - q[i]
         integral[i] += e * dt
         x = kp[i] * e + kd[i] * (qd_cmd[i] - qd[i]) + ki[i] * integral[i] + bias[i]
-        if x > limit[i]:
-            x = limit[i]
-        elif x < -limit[i]:
-            x = -limit[i]
-        out[i] = x
+        out[i] = _saturate(x, limit[i])
 
 
 @njit(cache=True)
