@@ -40,6 +40,9 @@ def _fmt(x, unit="", scale=1.0, digits=3):
 
 
 def print_summary(s: dict, out=sys.stdout) -> None:
+    if "summary_error" in s:
+        print(f"  status  {s['status']}\n  the summary could not be computed: {s['summary_error']}", file=out)
+        return
     tr, base, mom, tm = s["tracking"], s["base"], s.get("momentum") or {}, s["timing"]
     rows = [
         ("scenario", f"{s['scenario']}  ({s['plant']}, {s['controller']}, {s['joints']} joints)"),

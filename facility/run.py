@@ -110,7 +110,13 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
             signal.signal(signal.SIGINT, old_handler)
     arr = recorder.array()
     trace = {c: arr[:, i] for i, c in enumerate(columns)}
-    summary = summarize(scn, setup, trace, res)
+    try:
+        summary = summarize(scn, setup, trace, res)
+    except Exception as exc:  # noqa: BLE001 - the trace of a run must survive its summary
+        summary = {"scenario": scn.name, "plant": plant.name, "controller": scn.controller.type,
+                   "joints": plant.joints, "dt_s": scn.dt_s, "duration_s": scn.duration_s,
+                   "steps": int(res.steps_done), "status": res.status,
+                   "summary_error": f"{type(exc).__name__}: {exc}"}
     if feasibility is not None:
         summary["feasibility"] = feasibility
     if out_dir is not None:
