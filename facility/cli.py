@@ -21,13 +21,15 @@ EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT, EXIT_SAFETY = 0, 1, 2, 3
 def _parse_set(items: list[str]) -> dict:
     import yaml
 
+    from facility.scenario import yaml_value
+
     out = {}
     for item in items or []:
         if "=" not in item:
             raise ScenarioError(f"--set {item}: expected dotted.path=value")
         key, value = item.split("=", 1)
         try:
-            out[key.strip()] = yaml.safe_load(value)
+            out[key.strip()] = yaml_value(value)
         except yaml.YAMLError:
             raise ScenarioError(f"--set {item}: the value is not valid YAML") from None
     return out

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -226,6 +227,23 @@ class Scenario(_Strict):
 # ---------------------------------------------------------------- YAML loading
 class _LineLoader(yaml.SafeLoader):
     """SafeLoader that remembers the line of every mapping key and sequence item."""
+
+
+# YAML 1.1 (PyYAML) reads 1e9 or 2e-3 as strings; engineers write stiffnesses that way.
+_LineLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                |[-+]?\.(?:inf|Inf|INF)
+                |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."),
+)
+
+
+def yaml_value(text: str):
+    """One YAML value (e.g. a --set override) read the way scenario files are read."""
+    return yaml.load(text, Loader=_LineLoader)
 
 
 def _compose_lines(node, path=(), lines=None):

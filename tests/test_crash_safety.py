@@ -82,3 +82,17 @@ def test_sigint_stops_cleanly_with_a_complete_trace(tmp_path):
     t = pq.read_table(out / "trace.parquet").column("t_s").to_numpy()
     assert len(t) == summary["steps"] >= 2000
     np.testing.assert_allclose(np.diff(t), 1e-3, rtol=0, atol=1e-12)
+
+
+def test_a_diverging_run_stops_with_its_reason_and_keeps_its_trace(tmp_path):
+    # Joint springs of 1e9 Nm/rad cannot be integrated at 1 ms: the physics blows up.
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "facility.cli", "run", str(SCENARIO.parent / "paper_sim_jt_flex.yaml"),
+                           "--viewer", "none", "--out", str(out), "--set", "arm.stiffness_Nm_per_rad=[1e9,1e9,1e9,1e9,1e9,1e9,1e9]"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"].startswith("diverged")
+    t = pq.read_table(out / "trace.parquet").column("t_s").to_numpy()
+    assert 0 < len(t) == summary["steps"] < 30000

@@ -114,3 +114,12 @@ def test_a_run_shorter_than_its_trajectory_is_accepted(jt_pair):
 
     scn = load_scenario(_child(jt_pair, "duration_s: 0.3\n", name="short.yaml"))
     assert scn.duration_s == 0.3 and scn.trajectory.waypoints[-1].t_s > scn.duration_s
+
+
+def test_scientific_notation_without_a_dot_is_a_number(jt_pair):
+    # PyYAML's YAML 1.1 would read 1e4 as the string "1e4"; scenario files read it as 10000.
+    from facility.scenario import load_scenario
+
+    scn = load_scenario(_child(jt_pair, "arm:\n  joints: flexible\n  stiffness_Nm_per_rad: [1e4, 1e4, 1e4, 5e3, 5e3, 5e3, 5E+3]\n",
+                               name="sci.yaml"))
+    assert scn.arm.stiffness_Nm_per_rad == (1e4, 1e4, 1e4, 5e3, 5e3, 5e3, 5e3)

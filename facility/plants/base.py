@@ -8,7 +8,17 @@ import numpy as np
 
 from controllers.free_floating import ServicerState
 
-__all__ = ["Plant", "Measurement"]
+__all__ = ["Plant", "Measurement", "mujoco_instability"]
+
+
+def mujoco_instability(data) -> str | None:
+    """MuJoCo's own verdict: it resets the state when accelerations blow up (mjWARN_BADQACC)."""
+    import mujoco
+
+    w = data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+    if w.number > 0:
+        return f"MuJoCo found non-finite or huge accelerations (at DOF {w.lastinfo}) and reset the state"
+    return None
 
 
 class Measurement:
@@ -55,6 +65,10 @@ class Plant(abc.ABC):
     @abc.abstractmethod
     def step(self) -> None:
         """Advance the physics by one period."""
+
+    def instability(self) -> str | None:
+        """Why the physics is no longer trustworthy (e.g. MuJoCo reset an unstable state), or None."""
+        return None
 
     def extra_channels(self) -> list[str]:
         """Names of plant-specific trace columns."""

@@ -42,7 +42,7 @@ from facility.models import (
     pinocchio_servicer,
 )
 from facility.kernels import as_index, pose_chain_into, servo_into
-from facility.plants.base import Measurement, Plant
+from facility.plants.base import Measurement, Plant, mujoco_instability
 from facility.plants.lwr_io import LwrIO
 
 __all__ = ["FacilityPlant", "KUKA_JOINTS"]
@@ -211,6 +211,9 @@ class FacilityPlant(Plant):
 
     def step(self) -> None:
         mujoco.mj_step(self.model, self.data)
+
+    def instability(self) -> str | None:
+        return mujoco_instability(self.data)
 
     # -------------------------------------------------------------- recording
     def extra_channels(self) -> list[str]:

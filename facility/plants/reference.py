@@ -7,7 +7,7 @@ import numpy as np
 
 from controllers.free_floating import ServicerState
 from facility.models import N_JOINTS, SAT_BODY, JointParams, MountPose, SatelliteParams, compile_spec, servicer_spec
-from facility.plants.base import Measurement, Plant
+from facility.plants.base import Measurement, Plant, mujoco_instability
 from facility.plants.lwr_io import LwrIO
 
 __all__ = ["ReferencePlant"]
@@ -80,6 +80,9 @@ class ReferencePlant(Plant):
 
     def step(self) -> None:
         mujoco.mj_step(self.model, self.data)
+
+    def instability(self) -> str | None:
+        return mujoco_instability(self.data)
 
     def warnings(self) -> list[str]:
         """MuJoCo warnings raised so far, as readable strings."""

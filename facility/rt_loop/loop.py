@@ -92,9 +92,15 @@ def run_loop(plant: Plant, controller: Controller, trajectory, steps: int, dt_s:
             t7 = perf()
             row[c] = (t7 - t0) * 1e-3
             t8 = t7
-            if on_block is not None and (k + 1) % recorder.flush_rows == 0:
-                on_block(k + 1)
-                t8 = perf()
+            if (k + 1) % recorder.flush_rows == 0:
+                why = plant.instability()  # checked per block: cheap, and before the viewer sees it
+                if why is not None:
+                    status = f"diverged by t={t_s:.3f} s: {why}"
+                    k += 1
+                    break
+                if on_block is not None:
+                    on_block(k + 1)
+                    t8 = perf()
             if profile:
                 stage_ns[k] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6, t8 - t7)
             if not np.isfinite(out.tau_Nm).all() or not np.isfinite(meas.q_rad).all():
@@ -110,7 +116,10 @@ def run_loop(plant: Plant, controller: Controller, trajectory, steps: int, dt_s:
     except Exception as exc:  # noqa: BLE001 - a fault ends the run, the trace is kept
         from facility.errors import FacilityError
 
-        if isinstance(exc, FacilityError):
+        why = plant.instability()
+        if why is not None:
+            status = f"diverged by t={k * dt_s:.3f} s: {why}"
+        elif isinstance(exc, FacilityError):
             status = f"{type(exc).__name__}: {exc}"
         else:
             status = f"fault: {type(exc).__name__}: {exc}"
