@@ -186,7 +186,7 @@ class KukaServoCfg(_Strict):
 class FacilityCfg(_Strict):
     """The emulated facility (used when plant: facility)."""
 
-    kuka_period_cycles: Literal[1, 4, 12] = Field(4, description="KUKA command period in 1 ms cycles (4 = RSI)")
+    kuka_period_cycles: Literal[1, 4, 12] = Field(4, description="KUKA command period in control cycles of dt_s (4 at dt_s = 1 ms is RSI's 4 ms)")
     kuka_delay_periods: int = Field(0, ge=0, le=10, description="transport delay of a KUKA command, in KUKA command periods")
     kuka_interpolate: bool = Field(True, description="interpolate linearly between delivered KUKA commands")
     kuka_home_deg: tuple[float, ...] | None = Field(None, description="KUKA start configuration [deg]; default: kuka.xml keyframe home")
