@@ -9,6 +9,8 @@ The satellite frame origin is its COM, so "v" is the COM velocity in all three.
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -99,3 +101,20 @@ class TracedRun:
     setup: object
     trace: dict
     result: object
+
+
+def cli(*args, cwd: Path | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
+    """Run ``facility ARGS...`` as a newcomer would: a real subprocess."""
+    return subprocess.run([sys.executable, "-m", "facility.cli", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def assert_one_clear_line(proc: subprocess.CompletedProcess, *fragments: str) -> str:
+    """Bad input: exit 2, no traceback, exactly one stderr line containing every fragment."""
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    assert "Traceback" not in proc.stderr + proc.stdout
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    for frag in fragments:
+        assert frag in lines[0], (frag, lines[0])
+    return lines[0]

@@ -7,22 +7,15 @@ Bad input must end with exit code 2 and one clear line on stderr that names the 
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
-from helpers import SCENARIO_DIR, SCENARIO_FILES
+from helpers import SCENARIO_DIR, SCENARIO_FILES, assert_one_clear_line, cli
 
 from facility.trace import trace_columns
 
 BASE_TEXT = (SCENARIO_DIR / "paper_sim_jt.yaml").read_text()
-
-
-def cli(*args, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "facility.cli", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
 
 
 def _line_of(text: str, needle: str) -> int:
@@ -38,16 +31,6 @@ def _edit(old: str, new: str) -> str:
     return BASE_TEXT.replace(old, new)
 
 
-def _assert_one_clear_line(proc, *fragments):
-    assert proc.returncode == 2, (proc.returncode, proc.stderr)
-    assert "Traceback" not in proc.stderr + proc.stdout
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
-    for frag in fragments:
-        assert frag in lines[0], (frag, lines[0])
-    return lines[0]
-
-
 @pytest.mark.parametrize("path", SCENARIO_FILES, ids=lambda p: p.name)
 def test_validate_accepts_every_scenario(path, tmp_path):
     proc = cli("validate", path, cwd=tmp_path)
@@ -57,28 +40,28 @@ def test_validate_accepts_every_scenario(path, tmp_path):
 
 
 def test_missing_file(tmp_path):
-    _assert_one_clear_line(cli("validate", "nope.yaml", cwd=tmp_path), "nope.yaml", "no such file")
+    assert_one_clear_line(cli("validate", "nope.yaml", cwd=tmp_path), "nope.yaml", "no such file")
 
 
 def test_invalid_yaml(tmp_path):
     (tmp_path / "bad.yaml").write_text("name: x\nduration_s: 1: 2\n")
-    _assert_one_clear_line(cli("validate", "bad.yaml", cwd=tmp_path), "bad.yaml:2:", "not valid YAML")
+    assert_one_clear_line(cli("validate", "bad.yaml", cwd=tmp_path), "bad.yaml:2:", "not valid YAML")
 
 
 def test_empty_file(tmp_path):
     (tmp_path / "empty.yaml").write_text("")
-    _assert_one_clear_line(cli("validate", "empty.yaml", cwd=tmp_path), "empty.yaml", "empty")
+    assert_one_clear_line(cli("validate", "empty.yaml", cwd=tmp_path), "empty.yaml", "empty")
 
 
 def test_not_a_mapping(tmp_path):
     (tmp_path / "list.yaml").write_text("- 1\n- 2\n")
-    _assert_one_clear_line(cli("validate", "list.yaml", cwd=tmp_path), "list.yaml:1:", "mapping")
+    assert_one_clear_line(cli("validate", "list.yaml", cwd=tmp_path), "list.yaml:1:", "mapping")
 
 
 def test_unknown_controller_type(tmp_path):
     text = _edit("type: jacobian_transpose", "type: pid")
     (tmp_path / "unk.yaml").write_text(text)
-    line = _assert_one_clear_line(cli("validate", "unk.yaml", cwd=tmp_path), "unk.yaml:", "controller", "'pid'")
+    line = assert_one_clear_line(cli("validate", "unk.yaml", cwd=tmp_path), "unk.yaml:", "controller", "'pid'")
     assert "jacobian_transpose" in line and "feedback_linearization" in line  # the valid choices
     # points at the controller block (its key or its type line)
     assert any(f"unk.yaml:{_line_of(text, key)}:" in line for key in ("controller:", "type: pid")), line
@@ -88,7 +71,7 @@ def test_wrong_vector_length(tmp_path):
     text = _edit("kp: [1000, 1000, 1000, 200, 200, 200]", "kp: [1000, 1000, 1000, 200, 200]")
     (tmp_path / "kp5.yaml").write_text(text)
     n = _line_of(text, "kp: [")
-    _assert_one_clear_line(cli("validate", "kp5.yaml", cwd=tmp_path),
+    assert_one_clear_line(cli("validate", "kp5.yaml", cwd=tmp_path),
                            f"kp5.yaml:{n}: controller.kp: expected 6 values, got 5")
 
 
@@ -96,39 +79,39 @@ def test_unknown_key(tmp_path):
     text = _edit("dt_s: 0.001\n", "dt_s: 0.001\nbogus_key: 3\n")
     (tmp_path / "unkkey.yaml").write_text(text)
     n = _line_of(text, "bogus_key")
-    _assert_one_clear_line(cli("validate", "unkkey.yaml", cwd=tmp_path), f"unkkey.yaml:{n}: bogus_key", "unknown")
+    assert_one_clear_line(cli("validate", "unkkey.yaml", cwd=tmp_path), f"unkkey.yaml:{n}: bogus_key", "unknown")
 
 
 def test_unknown_nested_key(tmp_path):
     text = _edit("  mass_kg: 150.0\n", "  mass_kg: 150.0\n  colour: red\n")
     (tmp_path / "nested.yaml").write_text(text)
     n = _line_of(text, "colour")
-    _assert_one_clear_line(cli("validate", "nested.yaml", cwd=tmp_path), f"nested.yaml:{n}: satellite.colour", "unknown")
+    assert_one_clear_line(cli("validate", "nested.yaml", cwd=tmp_path), f"nested.yaml:{n}: satellite.colour", "unknown")
 
 
 def test_wrong_type(tmp_path):
     text = _edit("duration_s: 30.0", 'duration_s: "long"')
     (tmp_path / "wrongtype.yaml").write_text(text)
     n = _line_of(text, "duration_s")
-    _assert_one_clear_line(cli("validate", "wrongtype.yaml", cwd=tmp_path), f"wrongtype.yaml:{n}: duration_s:", "number")
+    assert_one_clear_line(cli("validate", "wrongtype.yaml", cwd=tmp_path), f"wrongtype.yaml:{n}: duration_s:", "number")
 
 
 def test_negative_mass(tmp_path):
     text = _edit("mass_kg: 150.0", "mass_kg: -150.0")
     (tmp_path / "negmass.yaml").write_text(text)
     n = _line_of(text, "mass_kg")
-    _assert_one_clear_line(cli("validate", "negmass.yaml", cwd=tmp_path), f"negmass.yaml:{n}: satellite.mass_kg:", "greater than 0")
+    assert_one_clear_line(cli("validate", "negmass.yaml", cwd=tmp_path), f"negmass.yaml:{n}: satellite.mass_kg:", "greater than 0")
 
 
 def test_error_in_an_extending_file_names_that_file(tmp_path):
     (tmp_path / "base.yaml").write_text(BASE_TEXT)
     (tmp_path / "child.yaml").write_text("extends: base.yaml\nname: child\nsatellite:\n  mass_kg: -1\n")
-    _assert_one_clear_line(cli("validate", "child.yaml", cwd=tmp_path), "child.yaml:4: satellite.mass_kg:")
+    assert_one_clear_line(cli("validate", "child.yaml", cwd=tmp_path), "child.yaml:4: satellite.mass_kg:")
 
 
 def test_bad_override(tmp_path):
     proc = cli("validate", SCENARIO_DIR / "paper_sim_jt.yaml", "--set", "controller.kp=[1, 2]", cwd=tmp_path)
-    _assert_one_clear_line(proc, "--set controller.kp", "expected 6 values, got 2")
+    assert_one_clear_line(proc, "--set controller.kp", "expected 6 values, got 2")
 
 
 def test_run_writes_the_output_contract(tmp_path):

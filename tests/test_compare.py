@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,26 +20,12 @@ from facility.compare import GROUPS, RunData, compare_runs, load_run
 from facility.run import run_scenario
 from facility.scenario import load_scenario
 from facility.trace import TRACE_NAME
+from helpers import assert_one_clear_line, cli
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 SHORT = {"duration_s": 1.5}  # covers the hold and the start of the move (it begins at 1 s)
 ALL_CHANNELS = [c for g in GROUPS for c in g.channels]
 N_ROWS = len(ALL_CHANNELS) + sum(len(g.channels) > 1 for g in GROUPS)  # channels + group norms
-
-
-def cli(*args, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "facility.cli", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
-
-
-def _one_clear_line(proc, *fragments) -> str:
-    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
-    assert "Traceback" not in proc.stderr + proc.stdout
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
-    for frag in fragments:
-        assert frag in lines[0], (frag, lines[0])
-    return lines[0]
 
 
 @pytest.fixture(scope="module")
@@ -165,24 +149,24 @@ def test_load_run_reads_summary_label(ref_run, fac_run):
 
 
 def test_missing_folder(ref_run, tmp_path):
-    _one_clear_line(cli("compare", ref_run, tmp_path / "nope", cwd=tmp_path), "nope", "no such run folder")
+    assert_one_clear_line(cli("compare", ref_run, tmp_path / "nope", cwd=tmp_path), "nope", "no such run folder")
 
 
 def test_folder_without_trace(ref_run, tmp_path):
     (tmp_path / "empty").mkdir()
-    _one_clear_line(cli("compare", tmp_path / "empty", ref_run, cwd=tmp_path), "empty", "no trace.parquet")
+    assert_one_clear_line(cli("compare", tmp_path / "empty", ref_run, cwd=tmp_path), "empty", "no trace.parquet")
 
 
 def test_damaged_trace(ref_run, tmp_path):
     shutil.copytree(ref_run, tmp_path / "broken")
     (tmp_path / "broken" / TRACE_NAME).write_bytes(b"not parquet")
-    _one_clear_line(cli("compare", ref_run, tmp_path / "broken", cwd=tmp_path), "broken", "not a readable Parquet")
+    assert_one_clear_line(cli("compare", ref_run, tmp_path / "broken", cwd=tmp_path), "broken", "not a readable Parquet")
 
 
 def test_no_overlap(ref_run, tmp_path):
     later = tmp_path / "later"
     _rewrite_column(ref_run, later, "t_s", lambda t: t + 100.0)
-    _one_clear_line(cli("compare", ref_run, later, cwd=tmp_path), "do not overlap")
+    assert_one_clear_line(cli("compare", ref_run, later, cwd=tmp_path), "do not overlap")
 
 
 @pytest.mark.parametrize("item, fragment", [
@@ -192,4 +176,4 @@ def test_no_overlap(ref_run, tmp_path):
     ("q_2", "expected CHANNEL=VALUE"),
 ])
 def test_bad_tolerance(ref_run, tmp_path, item, fragment):
-    _one_clear_line(cli("compare", ref_run, ref_run, "--tolerance", item, cwd=tmp_path), item, fragment)
+    assert_one_clear_line(cli("compare", ref_run, ref_run, "--tolerance", item, cwd=tmp_path), item, fragment)

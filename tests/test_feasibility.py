@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import cli
 
 from facility.build import build, initial_state
 from facility.errors import SafetyStop
@@ -18,16 +17,11 @@ from facility.scenario import load_scenario
 HIL = Path(__file__).resolve().parent.parent / "scenarios" / "paper_hil_jt.yaml"
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "facility.cli", *map(str, args)], capture_output=True, text=True,
-                          timeout=300)
-
-
 def test_joint_limit_is_refused_before_the_run(tmp_path):
     # A1 starts 0.5 deg from its +185 deg limit and the satellite spins about z: the KUKA
     # would have to turn A1 past the limit a few seconds in.
     out = tmp_path / "run"
-    proc = _cli("run", HIL, "--out", out, "--viewer", "none", "--set", "facility.kuka_home_deg=[184.5,-80,110,0,-30,0]",
+    proc = cli("run", HIL, "--out", out, "--viewer", "none", "--set", "facility.kuka_home_deg=[184.5,-80,110,0,-30,0]",
                 "--set", "facility.initial_momentum=[0,0,0,0,0,3]")
     assert proc.returncode == 3, proc.stderr
     assert "Traceback" not in proc.stderr

@@ -7,15 +7,13 @@ read back to the very same float64 values.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import scipy.io
-from helpers import quat_wxyz_to_rot
+from helpers import cli, quat_wxyz_to_rot
 
 from controllers.trajectory import euler321_to_matrix
 from facility.compare import load_run
@@ -28,11 +26,6 @@ from facility.trace import TRACE_NAME
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 SHORT = {"duration_s": 1.5}
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-
-
-def cli(*args, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "facility.cli", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
 
 
 @pytest.fixture(scope="module")
