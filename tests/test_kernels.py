@@ -74,3 +74,15 @@ def test_as_index_gives_views_only_for_even_spacing():
     np.testing.assert_array_equal(data[as_index([3, 5, 7, 9])], [3, 5, 7, 9])
     np.testing.assert_array_equal(data[as_index([1, 2, 4])], [1, 2, 4])
     np.testing.assert_array_equal(data[as_index([6])], [6])
+
+
+def test_compiled_pose_error_matches_the_readable_eq5(rng):
+    from controllers.kernels import pose_error_into
+    from controllers.pose_error import pose_error
+
+    for _ in range(50):
+        Rc, Rt = pin.SE3.Random().rotation, pin.SE3.Random().rotation
+        pc, pt = rng.normal(size=3), rng.normal(size=3)
+        out = np.zeros(6)
+        pose_error_into(pc, Rc, pt, Rt, out)
+        np.testing.assert_allclose(out, pose_error(pc, Rc, pt, Rt), atol=1e-13)
