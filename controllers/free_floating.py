@@ -211,7 +211,3 @@ class FreeFloatingModel:
         """System linear and angular momentum about the system COM, inertial axes (6,)."""
         h = pin.computeCentroidalMomentum(self.model, self.data, self.q, self.v)
         return np.concatenate([h.linear, h.angular])
-
-    def base_generalized_momentum(self) -> np.ndarray:
-        """H_b v_b + H_bm qd: eq. 1's base-row momentum, local base coordinates (6,)."""
-        return self.H_b @ self.v[:6] + self.H_bm @ self.v[6:]

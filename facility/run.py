@@ -16,7 +16,7 @@ from facility.rt_loop import AsFastAsPossible, PacedClock, run_loop
 from facility.rt_loop.loop import StopRequest
 from facility.scenario import Scenario
 from facility.summary import base_metrics, momentum_metrics, timing_metrics, tracking_metrics
-from facility.trace import TraceRecorder, read_trace, trace_columns
+from facility.trace import TraceRecorder, trace_columns
 
 __all__ = ["run_scenario", "SUMMARY_NAME"]
 

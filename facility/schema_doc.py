@@ -55,7 +55,7 @@ def _rows(model: type[BaseModel], prefix: str = ""):
         elif sub and typing.get_origin(ann) is not tuple:
             for s in sub:
                 tag = s.model_fields["type"].annotation
-                yield path, f"one of (by `type`)", "", f"{typing.get_args(tag)[0]}: {(s.__doc__ or '').strip()}"
+                yield path, "one of (by `type`)", "", f"{typing.get_args(tag)[0]}: {(s.__doc__ or '').strip()}"
                 yield from _rows(s, f"{path}[type={typing.get_args(tag)[0]}].")
         elif typing.get_origin(ann) is tuple and sub:
             yield path, f"list of {sub[0].__name__}", _default(field), field.description or ""

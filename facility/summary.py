@@ -88,8 +88,8 @@ def momentum_metrics(trace: dict, model: FreeFloatingModel, max_samples: int = 6
     for i in range(n):
         st = ServicerState(pos[i], quat[i], lin[i], ang[i], q[i], qd[i])
         model.set_state(st)
-        h[i] = model_momentum(model)
-        A = pin.computeCentroidalMap(model.model, model.data, model.q)
+        A = pin.computeCentroidalMap(model.model, model.data, model.q)  # h = A_G(q) v
+        h[i] = A @ model.v
         peak[i] = A[:, 6:] @ qd[i]
     dh = h - h[0]
     lin_drift = float(np.linalg.norm(dh[:, :3], axis=1).max())
@@ -107,13 +107,6 @@ def momentum_metrics(trace: dict, model: FreeFloatingModel, max_samples: int = 6
         "relative_angular_drift": ang_drift / peak_ang if peak_ang > 0 else None,
         "sample_stride": stride,
     }
-
-
-def model_momentum(model: FreeFloatingModel) -> np.ndarray:
-    import pinocchio as pin
-
-    hg = pin.computeCentroidalMomentum(model.model, model.data, model.q, model.v)
-    return np.concatenate([hg.linear, hg.angular])
 
 
 def timing_metrics(trace: dict, wall_s: float, sim_s: float) -> dict:

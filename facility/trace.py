@@ -190,7 +190,3 @@ def read_trace(run_dir: Path) -> tuple[dict[str, np.ndarray], dict]:
     table = pq.read_table(Path(run_dir) / TRACE_NAME)
     meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
     return {name: table.column(name).to_numpy() for name in table.column_names}, meta
-
-
-def json_dumps(obj) -> str:
-    return json.dumps(obj, indent=2, sort_keys=False)

@@ -7,7 +7,6 @@ Bad input must end with exit code 2 and one clear line on stderr that names the 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest

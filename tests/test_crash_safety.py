@@ -8,7 +8,6 @@ cleanly, with a complete trace and summary (status "interrupted").
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys

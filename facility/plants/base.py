@@ -8,7 +8,14 @@ import numpy as np
 
 from controllers.free_floating import ServicerState
 
-__all__ = ["Plant", "Measurement", "mujoco_instability"]
+__all__ = ["Plant", "Measurement", "mujoco_instability", "mujoco_warnings"]
+
+
+def mujoco_warnings(data) -> list[str]:
+    """MuJoCo warnings raised so far, as readable strings."""
+    import mujoco
+
+    return [f"{mujoco.mjtWarning(i).name} x{w.number}" for i, w in enumerate(data.warning) if w.number > 0]
 
 
 def mujoco_instability(data) -> str | None:

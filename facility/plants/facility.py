@@ -25,7 +25,6 @@ import pinocchio as pin
 
 from controllers.free_floating import ServicerState, quat_wxyz_to_matrix
 from facility.base_integrator import VirtualBaseIntegrator
-from facility.errors import SafetyStop
 from facility.gravity_comp import GravityCompensation
 from facility.kuka_ik import KukaCommandInterface, KukaIK, KukaKinematics
 from facility.models import (
@@ -42,7 +41,7 @@ from facility.models import (
     pinocchio_servicer,
 )
 from facility.kernels import as_index, pose_chain_into, servo_into
-from facility.plants.base import Measurement, Plant, mujoco_instability
+from facility.plants.base import Measurement, Plant, mujoco_instability, mujoco_warnings
 from facility.plants.lwr_io import LwrIO
 
 __all__ = ["FacilityPlant", "KUKA_JOINTS"]
@@ -240,4 +239,4 @@ class FacilityPlant(Plant):
             "interpolate": self.cfg.kuka_interpolate}}
 
     def warnings(self) -> list[str]:
-        return [f"{mujoco.mjtWarning(i).name} x{w.number}" for i, w in enumerate(self.data.warning) if w.number > 0]
+        return mujoco_warnings(self.data)

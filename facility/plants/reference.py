@@ -7,7 +7,7 @@ import numpy as np
 
 from controllers.free_floating import ServicerState
 from facility.models import N_JOINTS, SAT_BODY, JointParams, MountPose, SatelliteParams, compile_spec, servicer_spec
-from facility.plants.base import Measurement, Plant, mujoco_instability
+from facility.plants.base import Measurement, Plant, mujoco_instability, mujoco_warnings
 from facility.plants.lwr_io import LwrIO
 
 __all__ = ["ReferencePlant"]
@@ -85,9 +85,4 @@ class ReferencePlant(Plant):
         return mujoco_instability(self.data)
 
     def warnings(self) -> list[str]:
-        """MuJoCo warnings raised so far, as readable strings."""
-        out = []
-        for i, w in enumerate(self.data.warning):
-            if w.number > 0:
-                out.append(f"{mujoco.mjtWarning(i).name} x{w.number}")
-        return out
+        return mujoco_warnings(self.data)
