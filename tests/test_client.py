@@ -222,15 +222,15 @@ def test_tumbling_servicer_same_attitude_on_both_plants(tmp_path):
     dp = np.linalg.norm(_xyz(fac, "base_pos") - _xyz(ref, "base_pos"), axis=1)
     # Both start from the same state (row 0: the twist to 1e-9, the MuJoCo-Pinocchio agreement of test_models; measured 2.6e-12), ...
     assert da[0] == 0.0 and np.allclose(_xyz(fac, "base_angvel")[0], _xyz(ref, "base_angvel")[0], rtol=0, atol=1e-9)
-    # ... the position stays within the sim-vs-facility bound throughout, the attitude
-    # after the facility's start transient: its KUKA starts at rest under a virtual base
-    # that already turns at ~7 deg/s and takes ~0.1 s to take up the rate, the attitude
-    # differs by up to ~0.07 deg meanwhile (measured 0.074 deg at 0.1 s; docs/contact.md).
+    # ... the position and the attitude stay within the sim-vs-facility bounds throughout:
+    # the facility's KUKA starts moving with the base's initial twist (facility.kuka_ik.rig),
+    # so there is no start transient (measured 0.0012 deg max; 0.074 deg at 0.1 s when the
+    # KUKA started at rest: docs/contact.md).
     after = ref["t_s"] >= 0.5
     print("tumble: max attitude difference", da.max(), "after 0.5 s", da[after].max(), "position", dp.max())
     assert dp.max() <= 1e-3, dp.max()
     assert da[after].max() <= 0.05, da[after].max()
-    assert da.max() <= 0.1, da.max()
+    assert da.max() <= 0.01, da.max()
     assert json.loads(json.dumps(s_ref["momentum"]["initial_angular_Nms"]))[2] == pytest.approx(3.0, abs=1e-9)
 
 

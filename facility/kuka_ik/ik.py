@@ -312,6 +312,19 @@ class KukaCommandInterface:
         self._vel[:] = 0.0
         self.missed_periods = 0
 
+    def start_moving(self, qd0_radps: np.ndarray) -> None:
+        """After ``reset(q0)``: the robot is already moving at ``qd0_radps`` [rad/s].
+
+        The interface is given the history it would have in steady motion: commands
+        c_j = q0 + j period dt qd0 pushed at the cycles j period < 0 (delivered
+        delay_periods later), so the first real push (c_0 = q0 at cycle 0) continues the
+        ramp at qd0 instead of starting from rest.
+        """
+        q0 = self._last.copy()
+        step = np.asarray(qd0_radps, float) * (self.period * self.dt_s)
+        for j in range(-self.delay_periods - 2, 0):
+            self.push(j * self.period, q0 + j * step)
+
     def is_send_cycle(self, k: int) -> bool:
         """True at the cycles where ``push`` accepts a command (k % period_cycles == 0)."""
         return k % self.period == 0

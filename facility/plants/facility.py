@@ -28,10 +28,10 @@ import pinocchio as pin
 
 from controllers.free_floating import ServicerState, quat_wxyz_to_matrix
 from facility.base_integrator import VirtualBaseIntegrator
-from facility.errors import ModelError, SafetyStop
+from facility.errors import ModelError
 from facility.faults.injector import make_injector
 from facility.gravity_comp import GravityCompensation
-from facility.kuka_ik import KukaCommandInterface, KukaIK, KukaKinematics
+from facility.kuka_ik.rig import KukaRig, se3 as _se3
 from facility.friction import make_stribeck
 from facility.models import (
     KUKA_PREFIX,
@@ -49,7 +49,7 @@ from facility.models import (
     pinocchio_lwr,
     pinocchio_servicer,
 )
-from facility.kernels import as_index, pose_chain_into, servo_into
+from facility.kernels import pose_chain_into
 from facility.plants.base import Measurement, MujocoPlant
 from facility.plants.lwr_io import LwrIO
 from facility.tool.ft_sensor import FT_CHANNELS, WristFT
@@ -57,10 +57,6 @@ from facility.tool.ft_sensor import FT_CHANNELS, WristFT
 __all__ = ["FacilityPlant", "KUKA_JOINTS"]
 
 KUKA_JOINTS = tuple(f"kuka_a{i}" for i in range(1, 7))
-
-
-def _se3(pos: np.ndarray, rot: np.ndarray) -> pin.SE3:
-    return pin.SE3(np.array(rot, dtype=float).reshape(3, 3), np.array(pos, dtype=float))
 
 
 class FacilityPlant(MujocoPlant):
@@ -86,22 +82,11 @@ class FacilityPlant(MujocoPlant):
         self.tau_limit_Nm = self.lwr.tau_limit_Nm
         self._friction = make_stribeck(m, self.lwr, joints, dt_s)
         self._lwr_base_id = m.body(LWR_PREFIX + LWR_BASE_BODY).id
-        # --- KUKA addresses
-        kid = [m.joint(KUKA_PREFIX + n).id for n in KUKA_JOINTS]
-        self._kq_adr = as_index([m.jnt_qposadr[j] for j in kid])
-        self._kv_adr = as_index([m.jnt_dofadr[j] for j in kid])
-        self._kuka_act = as_index([m.actuator(KUKA_PREFIX + n).id for n in KUKA_JOINTS])
-        self._kuka_tau_limit = m.actuator_ctrlrange[self._kuka_act, 1].copy()
-        self._flange_site = m.site(KUKA_PREFIX + "attachment_site").id
-        self._kuka_base_id = m.body(KUKA_PREFIX + "kuka_base").id
-        # --- facility computer
-        self.kin = KukaKinematics()
-        self.ik = KukaIK(self.kin)
+        # --- the servicer's KUKA (facility.kuka_ik.rig): addresses, servo, IK, command interface
         max_extra_delay = sum(f.extra_periods for f in faults if f.type == "kuka_command_delay")
-        self.cmd = KukaCommandInterface(period_cycles=cfg.kuka_period_cycles,
-                                        delay_periods=cfg.kuka_delay_periods,
-                                        interpolate=cfg.kuka_interpolate, n=6, dt_s=dt_s,
-                                        max_extra_delay_periods=max_extra_delay)
+        self.kuka = KukaRig(m, KUKA_PREFIX, cfg, dt_s, self._kuka_home(), max_extra_delay_periods=max_extra_delay)
+        self.kin, self.ik, self.cmd = self.kuka.kin, self.kuka.ik, self.kuka.cmd
+        self._q_kuka_home = self.kuka.q_home
         self.servicer_model = pinocchio_servicer(satellite, mount, tool)
         self.integrator = VirtualBaseIntegrator(self.servicer_model, dt_s, mode=cfg.base_integrator,
                                                 initial_momentum=np.asarray(cfg.initial_momentum if initial_momentum is None
@@ -117,19 +102,12 @@ class FacilityPlant(MujocoPlant):
         w, x, y, z = mount.quat_wxyz
         self.T_sat_mount = _se3(mount.pos_m, pin.Quaternion(w, x, y, z).normalized().matrix())
         self.meas = Measurement(N_JOINTS)
-        self.kuka_q = np.zeros(6)
-        self.kuka_q_cmd = np.zeros(6)
+        self.kuka_q, self.kuka_q_cmd, self.kuka_qd = self.kuka.q, self.kuka.q_cmd, self.kuka.qd
         self._tau_d = np.zeros(N_JOINTS)
-        self._servo_int = np.zeros(6)
-        self._kuka_tau = np.zeros(6)
         self._lab_pos = np.zeros(3)
         self._lab_rot = np.eye(3)
         self._state: ServicerState | None = None
-        self._hold_q: np.ndarray | None = None  # set by hold(): the KUKA's stop position
-        self._zero6 = np.zeros(6)
-        self.kuka_qd = np.zeros(6)
-        self._flange_pos = np.zeros(3)
-        self._q_kuka_home = self._kuka_home()
+        self._flange_pos = self.kuka.flange_pos
         self.reset(q0_rad)
         # Fault injection (facility.faults): None without runtime faults, and every hook is skipped.
         tool_site = m.site(LWR_PREFIX + TOOL_SITE).id
@@ -154,15 +132,17 @@ class FacilityPlant(MujocoPlant):
     def _kuka_home(self) -> np.ndarray:
         if self.cfg.kuka_home_deg is not None:
             return np.deg2rad(np.asarray(self.cfg.kuka_home_deg, float))
-        return self.kin.home_q.copy()
+        from facility.kuka_ik import KUKA_HOME_Q_RAD
+
+        return KUKA_HOME_Q_RAD.copy()
 
     # ----------------------------------------------------------------- set-up
     def reset(self, q0_rad: np.ndarray) -> None:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        d.qpos[self._kq_adr] = self._q_kuka_home
+        self.kuka.place(d)
         self.lwr.place(d, q0_rad)
-        self._servo_gains()
+        self.kuka.servo_gains(m, d)
         # Start in static equilibrium: with gravity compensation on, the motors already
         # hold the arm, and on flexible joints the springs are pre-loaded by g(q0).
         mujoco.mj_forward(m, d)
@@ -170,41 +150,50 @@ class FacilityPlant(MujocoPlant):
         if self.flexible and self.gravity is not None:
             self.lwr.place(d, q0_rad, spring_torque_Nm=self.gravity(q0_rad, rot0))
             mujoco.mj_forward(m, d)
-        self.T_lab_kukabase = _se3(d.xpos[self._kuka_base_id], d.xmat[self._kuka_base_id])
-        if not np.allclose(self.T_lab_kukabase.homogeneous, np.eye(4), atol=1e-12):
+        self.kuka.reset(d)
+        self.T_lab_kukabase = self.kuka.T_lab_base
+        if not self.kuka._base_at_origin:
             # The recorded flange position (and the workspace box) are in the KUKA base frame.
             raise ModelError("kuka_lwr_target.xml: the KUKA base must sit at the lab origin, axes aligned")
-        self._hold_q = None
         T_lab_base0 = _se3(d.xpos[self._lwr_base_id], d.xmat[self._lwr_base_id])
-        T_lab_flange0 = _se3(d.site_xpos[self._flange_site], d.site_xmat[self._flange_site])
+        fs = self.kuka.flange_site
+        T_lab_flange0 = _se3(d.site_xpos[fs], d.site_xmat[fs])
         self.T_flange_lwrbase = T_lab_flange0.actInv(T_lab_base0)
         # The virtual satellite starts at the inertial origin, axes aligned.
         T_inertial_base0 = self.T_sat_mount
         self.T_lab_inertial = T_lab_base0 * T_inertial_base0.inverse()
         self.T_inertial_lab = self.T_lab_inertial.inverse()
-        self._T_lab_kukabase_inv = self.T_lab_kukabase.inverse()
+        self._T_lab_kukabase_inv = self.kuka.T_base_lab
         self._T_mount_inv = self.T_sat_mount.inverse()
         self._R_il, self._p_il = self.T_inertial_lab.rotation.copy(), self.T_inertial_lab.translation.copy()
         self._R_mi, self._p_mi = self._T_mount_inv.rotation.copy(), self._T_mount_inv.translation.copy()
         self._T_lwrbase_flange = self.T_flange_lwrbase.inverse()
         self.integrator.reset(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), q0_rad, np.zeros(N_JOINTS))
-        self.cmd.reset(self._q_kuka_home)
-        self._q_warm = self._q_kuka_home.copy()
-        self._q_prev_cmd = self._q_kuka_home.copy()
-        self._servo_int[:] = 0.0
+        st = self.integrator.state
+        if np.any(st.base_lin_vel_mps) or np.any(st.base_ang_vel_radps):
+            self._start_moving(st)
+
+    def _start_moving(self, st: ServicerState) -> None:
+        """A tumbling start: the KUKA moves from row 0 with the flange twist the virtual
+        base's initial twist implies (through T_lab_inertial and the rigid flange-adapter-
+        LWR base), its joints at the velocities J(q_home)^-1 of that twist, and its command
+        interface ramping along them (without it the KUKA starts at rest under a turning
+        base and its servo lags ~0.1 s: docs/contact.md)."""
+        m, d = self.model, self.data
+        R_li = self.T_lab_inertial.rotation
+        w_lab = R_li @ st.base_ang_vel_radps
+        v_com_lab = R_li @ st.base_lin_vel_mps  # the satellite COM (the inertial origin at t = 0)
+        fs = self.kuka.flange_site
+        p_com_lab = self.T_lab_inertial.translation  # satellite COM at t = 0, lab frame
+        v_flange_lab = v_com_lab + np.cross(w_lab, d.site_xpos[fs] - p_com_lab)
+        R_bl = self.kuka.T_base_lab.rotation
+        qd0 = self.kuka.joint_velocity_for(R_bl @ v_flange_lab, R_bl @ w_lab)
+        self.kuka.place(d, qd0)
+        mujoco.mj_forward(m, d)
+        self.kuka.reset(d, qd0)
 
     def _servo_gains(self) -> None:
-        """PD gains per KUKA axis from its inertia at home: kp = I w^2, kd = 2 zeta I w."""
-        m, d = self.model, self.data
-        mujoco.mj_forward(m, d)
-        M = np.zeros((m.nv, m.nv))
-        mujoco.mj_fullM(m, d, M)
-        inertia = np.diag(M)[self._kv_adr].copy()
-        sc = self.cfg.kuka_servo
-        w = 2.0 * np.pi * sc.bandwidth_hz
-        self._kp = inertia * w * w
-        self._kd = 2.0 * sc.damping_ratio * inertia * w
-        self._ki = self._kp / sc.integral_time_s
+        self.kuka.servo_gains(self.model, self.data)
 
     # ----------------------------------------------------------------- stages
     def sense(self) -> Measurement:
@@ -212,9 +201,7 @@ class FacilityPlant(MujocoPlant):
         self.lwr.read(d, meas)
         if self._sensor_faults is not None:  # after the true values are read, before any use
             self._sensor_faults.sensors(meas, d.time)
-        self.kuka_q[:] = d.qpos[self._kq_adr]
-        self.kuka_qd[:] = d.qvel[self._kv_adr]
-        self._flange_pos[:] = d.site_xpos[self._flange_site]  # KUKA base = lab frame (reset checks)
+        self.kuka.read(d)  # KUKA base = lab frame (reset checks)
         # The satellite pose implied by the LWR base in the lab, sampled with the sensors.
         pose_chain_into(self._R_il, self._p_il, d.xpos[self._lwr_base_id], d.xmat[self._lwr_base_id],
                         self._R_mi, self._p_mi, self._lab_pos, self._lab_rot)
@@ -246,46 +233,13 @@ class FacilityPlant(MujocoPlant):
 
     def hold(self) -> None:
         """Controlled stop: the KUKA holds where it is (no more IK, zero commanded speed)."""
-        self._hold_q = self.kuka_q.copy()
+        self.kuka.hold()
 
     def command(self, k: int) -> None:
-        if self._hold_q is not None:
-            self._servo(self._hold_q, self._zero6)
-            return
-        if self.cmd.is_send_cycle(k):  # IK at the KUKA period
-            q_cmd = self.ik.solve(self.flange_target(self._state), self._q_warm)
-            self.kin.check_velocity(self._q_prev_cmd, q_cmd, self.cmd.period_cycles * self.dt_s)
-            # Warm start of the next solve: the last two solutions extrapolated, as the
-            # base moves smoothly (most solves then converge in one iteration or none).
-            np.multiply(q_cmd, 2.0, out=self._q_warm)
-            self._q_warm -= self._q_prev_cmd
-            self._q_prev_cmd[:] = q_cmd
-            if self._kuka_faults is None:
-                self.cmd.push(k, q_cmd)
-            else:
-                lost, extra = self._kuka_faults.kuka_packet(k)
-                self.cmd.push(k, q_cmd, extra_delay_periods=extra, lost=lost)
-        q_c, qd_c = self.cmd.current(k)
-        if self._kuka_faults is not None and self.cmd.missed_periods > self.cfg.kuka_timeout_periods:
-            # Only packet loss makes the KUKA miss commands, so the watchdog is checked with faults only.
-            missed, allowed = self.cmd.missed_periods, self.cfg.kuka_timeout_periods
-            raise SafetyStop(
-                f"KUKA command timeout: {missed} consecutive command periods "
-                f"({missed * self.cmd.period_cycles * self.dt_s * 1e3:g} ms) without a command; "
-                f"the KUKA tolerates {allowed} (facility.kuka_timeout_periods)",
-                rule="kuka_command_timeout", channel="kuka_command", value=float(missed),
-                limit=float(allowed), t_s=k * self.dt_s)
-        self._servo(q_c, qd_c)
+        self.kuka.command(k, self._servicer_flange_target, self.data, self._kuka_faults)
 
-    def _servo(self, q_c: np.ndarray, qd_c: np.ndarray) -> None:
-        self.kuka_q_cmd[:] = q_c
-        d = self.data
-        # The KUKA's own model-based feed-forward (gravity and Coriolis of robot + payload).
-        servo_into(q_c, qd_c, d.qpos[self._kq_adr], d.qvel[self._kv_adr], d.qfrc_bias[self._kv_adr],
-                   self._kp, self._kd, self._ki, self._servo_int, self.dt_s, self._kuka_tau_limit,
-                   self._kuka_tau)
-        d.ctrl[self._kuka_act] = self._kuka_tau
-
+    def _servicer_flange_target(self) -> pin.SE3:
+        return self.flange_target(self._state)
 
     # -------------------------------------------------------------- recording
     def extra_channels(self) -> list[str]:
