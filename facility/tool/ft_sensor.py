@@ -1,4 +1,9 @@
-"""The wrist force/torque sensor of the facility's LWR, and its compensation of the tool.
+"""The facility's 6-axis force/torque sensors and their compensation of the load they carry.
+
+One sensor model, two instances: the LWR's wrist sensor (between link 7 and the tool,
+``WristFT``) and, with a client, the client KUKA's flange sensor under the client mockup
+(facility.client_robot, built as ``FTSensor``). What follows is written for the wrist;
+for the flange sensor read "mockup" for "tool" and "the KUKA flange" for "link 7".
 
 The sensor (facility.models.add_tool) is a MuJoCo force + torque sensor pair on site
 ``ft_sensor`` at the origin of the tool body, between link 7 and the tool. MuJoCo gives
@@ -51,7 +56,7 @@ from numba import njit
 from controllers.kernels import cross_into as _cross
 from facility.models import FT_FORCE, FT_SITE, FT_TORQUE, LWR_PREFIX, PROBE_GEOM, TOOL_BODY, ToolParams
 
-__all__ = ["WristFT", "FT_CHANNELS", "compensate_into", "external_wrench_into"]
+__all__ = ["FTSensor", "WristFT", "FT_CHANNELS", "compensate_into", "external_wrench_into"]
 
 _W = ("fx", "fy", "fz", "tx", "ty", "tz")
 FT_CHANNELS = ([f"ft_wrist_{a}" for a in _W] + [f"ft_comp_{a}" for a in _W] + [f"contact_{a}" for a in _W]
@@ -66,7 +71,8 @@ def compensate_into(ft, acc, vel, mass, com, inertia, out):
         ft: the reading (6,): wrench the tool exerts on the wrist [N, Nm], sensor frame.
         acc: [alpha (rad/s^2), a_o - g (m/s^2)] of the sensor frame in its own axes (6,).
         vel: [w (rad/s), v_o (m/s)] of the sensor frame in its own axes (6,).
-        mass, com, inertia: the tool model: kg, COM (3,) [m], principal inertia (3,) [kg m^2].
+        mass, com, inertia: the load model: kg, COM (3,) [m], inertia about the COM in
+            sensor axes (3x3) [kg m^2] (the tool's is diagonal: its principal axes are the tool axes).
         out: the external wrench on the tool about the sensor origin (6,) [N, Nm].
     """
     t1 = np.empty(3)
@@ -82,10 +88,10 @@ def compensate_into(ft, acc, vel, mass, com, inertia, out):
         out[i] = ft[i] + s[i]
     _cross(com, s, t1)
     for i in range(3):
-        t2[i] = inertia[i] * w[i]
+        t2[i] = inertia[i, 0] * w[0] + inertia[i, 1] * w[1] + inertia[i, 2] * w[2]
     _cross(w, t2, s)
     for i in range(3):
-        out[3 + i] = ft[3 + i] + t1[i] + inertia[i] * al[i] + s[i]
+        out[3 + i] = ft[3 + i] + t1[i] + (inertia[i, 0] * al[0] + inertia[i, 1] * al[1] + inertia[i, 2] * al[2]) + s[i]
 
 
 @njit(cache=True)
@@ -127,33 +133,37 @@ def rotate_wrench_into(R_a_b, site_mat, w_s, out):
         out[3 + i] = a0 * w_s[3] + a1 * w_s[4] + a2 * w_s[5]
 
 
-class WristFT:
-    """Reads the wrist F/T sensor of a compiled scene that has ``arm.tool`` with a sensor.
+class FTSensor:
+    """A MuJoCo force + torque sensor pair between a load body and its parent, and its compensation.
 
     Each ``read`` fills, all preallocated (6,):
-        raw: the reading, the wrench the tool exerts on the wrist, sensor frame (faults applied);
-        compensated: the external wrench on the tool, estimated from ``raw`` and the tool model;
-        truth: MuJoCo's external wrench on the tool, same frame and point;
-    and ``in_contact`` (any contact on the probe).
+        raw: the reading, the wrench the load exerts on the parent, sensor frame (faults applied);
+        compensated: the external wrench on the load, estimated from ``raw`` and the load model;
+        truth: MuJoCo's external wrench on the load, same frame and point;
+    and ``in_contact`` (any contact on ``contact_geom``).
 
     Args:
-        model: the compiled scene (LWR under ``lwr/``).
-        tool: the tool model the facility compensates with.
-        prefix: the LWR's name prefix in the scene ("" for lwr_spec on its own).
+        model: the compiled scene.
+        site, body: the sensor's site (its frame is the sensor frame) and the load body.
+        force_sensor, torque_sensor: names of the MuJoCo sensors on ``site``.
+        mass_kg, com_m, inertia_kgm2: the load model the facility compensates with: mass,
+            COM in the sensor frame [m], inertia about the COM in sensor axes (3x3) [kg m^2].
+        contact_geom: the geom whose contacts set ``in_contact`` (None: never in contact).
     """
 
-    def __init__(self, model: mujoco.MjModel, tool: ToolParams, prefix: str = LWR_PREFIX) -> None:
+    def __init__(self, model: mujoco.MjModel, site: str, body: str, force_sensor: str, torque_sensor: str,
+                 mass_kg: float, com_m, inertia_kgm2, contact_geom: str | None = None) -> None:
         m = model
-        self.site = m.site(prefix + FT_SITE).id
-        self.body = m.body(prefix + TOOL_BODY).id
+        self.site = m.site(site).id
+        self.body = m.body(body).id
         self.root = int(m.body_rootid[self.body])
-        fs, ts = m.sensor(prefix + FT_FORCE), m.sensor(prefix + FT_TORQUE)
+        fs, ts = m.sensor(force_sensor), m.sensor(torque_sensor)
         self._f_adr, self._t_adr = int(m.sensor_adr[fs.id]), int(m.sensor_adr[ts.id])
-        probe = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, prefix + PROBE_GEOM)
-        self.probe_geom = int(probe)  # -1: no contact geometry
-        self.mass_kg = float(tool.mass_kg)
-        self.com_m = np.asarray(tool.com_m, float)
-        self.inertia = np.asarray(tool.inertia_kgm2, float)
+        geom = -1 if contact_geom is None else mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, contact_geom)
+        self.probe_geom = int(geom)  # -1: no contact geometry
+        self.mass_kg = float(mass_kg)
+        self.com_m = np.asarray(com_m, float).copy()
+        self.inertia = np.ascontiguousarray(np.asarray(inertia_kgm2, float).reshape(3, 3))
         self.raw = np.zeros(6)
         self.compensated = np.zeros(6)
         self.truth = np.zeros(6)
@@ -168,7 +178,8 @@ class WristFT:
              out_a: np.ndarray | None = None) -> None:
         """Sample the sensor and the truth (of the instant MuJoCo last evaluated: see the module
         docstring); with ``R_a_world`` (3x3, world -> axes a) also write the compensated wrench
-        in axes a into ``out_a`` (6,)."""
+        in axes a into ``out_a`` (6,). ``faults``: an object whose ``ft(raw, t_s)`` faults
+        the reading in place (the injector's, for the wrist), or None."""
         sd = d.sensordata
         raw = self.raw
         raw[:3] = sd[self._f_adr:self._f_adr + 3]
@@ -194,3 +205,18 @@ class WristFT:
         out[6:12] = self.compensated
         out[12:18] = self.truth
         out[18] = self.in_contact
+
+
+class WristFT(FTSensor):
+    """The wrist F/T sensor of a compiled scene that has ``arm.tool`` with a sensor.
+
+    Args:
+        model: the compiled scene (LWR under ``lwr/``).
+        tool: the tool model the facility compensates with.
+        prefix: the LWR's name prefix in the scene ("" for lwr_spec on its own).
+    """
+
+    def __init__(self, model: mujoco.MjModel, tool: ToolParams, prefix: str = LWR_PREFIX) -> None:
+        super().__init__(model, prefix + FT_SITE, prefix + TOOL_BODY, prefix + FT_FORCE, prefix + FT_TORQUE,
+                         tool.mass_kg, tool.com_m, np.diag(np.asarray(tool.inertia_kgm2, float)),
+                         contact_geom=prefix + PROBE_GEOM)
