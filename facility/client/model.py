@@ -33,7 +33,7 @@ import numpy as np
 
 from facility.errors import ModelError
 
-__all__ = ["ClientParams", "ContactParams", "add_client", "CLIENT_BODY", "CLIENT_FREE", "HANDLE_SITE",
+__all__ = ["ClientParams", "ContactParams", "add_client", "add_client_geometry", "add_contact_and_grasp", "CLIENT_BODY", "CLIENT_FREE", "HANDLE_SITE",
            "PLATE_GEOM", "PLATE_SITE", "handle_pose0", "CONTACT_PAIR", "GRASP_WELD", "GRASP_TARGETS", "uniform_box_size_m"]
 
 CLIENT_BODY = "client"
@@ -129,8 +129,18 @@ def add_client(spec: mujoco.MjSpec, client: ClientParams, pos_m, quat_wxyz, prob
     body.inertia = list(client.inertia_kgm2)
     body.ipos = [0.0, 0.0, 0.0]
     body.explicitinertial = True
+    add_client_geometry(body, client)
+    add_contact_and_grasp(spec, client, probe_geom, grasp_body)
+
+
+def add_client_geometry(body, client: ClientParams, rgba=(0.4, 0.6, 0.8, 0.5)) -> None:
+    """The client's shape, plate and handle on ``body``, whose frame is the client frame (in place).
+
+    The same geometry serves the orbit's free client (``add_client``) and the facility's
+    client mockup on the second KUKA (facility.client_robot), so both have one plate and one handle.
+    """
     body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=list(0.5 * uniform_box_size_m(client.mass_kg, client.inertia_kgm2)),
-                  rgba=[0.4, 0.6, 0.8, 0.5], contype=0, conaffinity=0, group=2, density=0.0)
+                  rgba=list(rgba), contype=0, conaffinity=0, group=2, density=0.0)
     body.add_geom(name=PLATE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(client.plate_half_m),
                   pos=list(client.plate_pos_m), rgba=[0.8, 0.8, 0.85, 1], contype=0, conaffinity=0,
                   group=2, density=0.0)
@@ -139,6 +149,11 @@ def add_client(spec: mujoco.MjSpec, client: ClientParams, pos_m, quat_wxyz, prob
                   pos=list(client.handle_pos_m), rgba=[0.9, 0.8, 0.1, 1], contype=0, conaffinity=0,
                   group=2, density=0.0)
     body.add_site(name=HANDLE_SITE, pos=list(client.handle_pos_m))
+
+
+def add_contact_and_grasp(spec: mujoco.MjSpec, client: ClientParams, probe_geom: str | None,
+                          grasp_body: str | None) -> None:
+    """The probe-plate contact pair and the inactive gripper weld (grasp body, ``client``), if asked."""
     c = client.contact
     if probe_geom is not None:
         if spec.geom(probe_geom) is None:

@@ -52,11 +52,16 @@ from facility.models import (
 from facility.kernels import pose_chain_into
 from facility.plants.base import Measurement, MujocoPlant
 from facility.plants.lwr_io import LwrIO
+from facility.client_robot.rig import CLIENT_FACILITY_CHANNELS
 from facility.tool.ft_sensor import FT_CHANNELS, WristFT
 
 __all__ = ["FacilityPlant", "KUKA_JOINTS"]
 
 KUKA_JOINTS = tuple(f"kuka_a{i}" for i in range(1, 7))
+# With a client, the servicer KUKA's default start: kuka.xml's keyframe home with A6 at
+# -90 deg, so the servicer's x axis (where issue 12's clients lie, ahead of the arm) is
+# the lab's +y, horizontal, instead of -z (into the floor); docs/contact.md.
+KUKA_HOME_CLIENT_DEG = (0.0, -80.0, 110.0, 0.0, -30.0, -90.0)
 
 
 class FacilityPlant(MujocoPlant):
@@ -67,13 +72,19 @@ class FacilityPlant(MujocoPlant):
     def __init__(self, satellite: SatelliteParams, mount: MountPose, joints: JointParams,
                  q0_rad: np.ndarray, torque_loop_gains: tuple[float, float] | None, cfg,
                  dt_s: float = 0.001, faults: tuple = (), seed: int = 0, tool: ToolParams | None = None,
-                 wrench_feedback: bool = False, initial_momentum=None) -> None:
+                 wrench_feedback: bool = False, initial_momentum=None, client=None) -> None:
         self.joints = joints.kind
         self.flexible = joints.kind == "flexible"
         self.cfg = cfg
         self.dt_s = dt_s
         self.tool = tool
         self.spec = lab_spec(joints, tool=tool)
+        self.client_cfg = client
+        if client is not None:  # the client's KUKA, the mockup and its F/T sensor (facility.client_robot)
+            from facility.client_robot.mockup import add_client_robot
+
+            add_client_robot(self.spec, cfg.client_robot, client.params(), tool,
+                             None if client.gripper is None else client.gripper.grasp_point_m)
         self.spec.option.timestep = dt_s
         self.model = compile_spec(self.spec)
         self.data = mujoco.MjData(self.model)
@@ -108,6 +119,11 @@ class FacilityPlant(MujocoPlant):
         self._lab_rot = np.eye(3)
         self._state: ServicerState | None = None
         self._flange_pos = self.kuka.flange_pos
+        self.client = None
+        if client is not None:
+            from facility.client_robot.rig import ClientSide
+
+            self.client = ClientSide(m, self.data, client, cfg.client_robot, cfg, dt_s)
         self.reset(q0_rad)
         # Fault injection (facility.faults): None without runtime faults, and every hook is skipped.
         tool_site = m.site(LWR_PREFIX + TOOL_SITE).id
@@ -127,11 +143,13 @@ class FacilityPlant(MujocoPlant):
         tool = None if scn.arm.tool is None else scn.arm.tool.params()
         return cls(satellite, mount, joints, q0_rad, (tl.kt, tl.dt_s), scn.facility, dt_s=scn.dt_s,
                    faults=scn.faults, seed=scn.seed, tool=tool, wrench_feedback=scn.wrench_feedback,
-                   initial_momentum=scn.servicer_initial_momentum)
+                   initial_momentum=scn.servicer_initial_momentum, client=scn.client)
 
     def _kuka_home(self) -> np.ndarray:
         if self.cfg.kuka_home_deg is not None:
             return np.deg2rad(np.asarray(self.cfg.kuka_home_deg, float))
+        if self.client_cfg is not None:
+            return np.deg2rad(KUKA_HOME_CLIENT_DEG)
         from facility.kuka_ik import KUKA_HOME_Q_RAD
 
         return KUKA_HOME_Q_RAD.copy()
@@ -172,6 +190,11 @@ class FacilityPlant(MujocoPlant):
         st = self.integrator.state
         if np.any(st.base_lin_vel_mps) or np.any(st.base_ang_vel_radps):
             self._start_moving(st)
+        if self.client is not None:  # the client's KUKA where the mockup renders the client's start
+            self.client.place(m, d, self.T_lab_inertial)
+            self.client.servo_gains(m, d)
+            mujoco.mj_forward(m, d)
+            self.client.reset(m, d)
 
     def _start_moving(self, st: ServicerState) -> None:
         """A tumbling start: the KUKA moves from row 0 with the flange twist the virtual
@@ -211,10 +234,14 @@ class FacilityPlant(MujocoPlant):
             # inertial), about the tool point, for the base integrator.
             ft.read(self.model, d, self._ft_faults, self._R_il if self._wrench_i is not None else None,
                     self._wrench_i)
+        if self.client is not None:  # the client KUKA, its flange F/T sensor, the mockup's pose
+            self.client.sense(self.model, d)
         return meas
 
     def base_state(self, meas: Measurement, t_s: float) -> ServicerState:
         self._state = self.integrator.step(meas.q_rad, meas.qd_radps, self._wrench_i)
+        if self.client is not None:  # the virtual client from the flange wrench; the gripper
+            self.client.advance(self.model, self.data)
         return self._state
 
     def actuate(self, tau_cmd_Nm: np.ndarray) -> None:
@@ -234,9 +261,20 @@ class FacilityPlant(MujocoPlant):
     def hold(self) -> None:
         """Controlled stop: the KUKA holds where it is (no more IK, zero commanded speed)."""
         self.kuka.hold()
+        if self.client is not None:
+            self.client.hold()
 
     def command(self, k: int) -> None:
         self.kuka.command(k, self._servicer_flange_target, self.data, self._kuka_faults)
+        if self.client is not None:
+            self.client.command(k, self.data)
+
+    def handle_pose(self):
+        """The client handle's pose and twist for the flight software (``relative_to:
+        client_handle``): the virtual client's, as the facility computer knows it."""
+        if self.client is None:
+            raise ModelError("trajectory.relative_to needs a client (the scenario's client: block)")
+        return self.client.handle_pose()
 
     def _servicer_flange_target(self) -> pin.SE3:
         return self.flange_target(self._state)
@@ -246,7 +284,8 @@ class FacilityPlant(MujocoPlant):
         return ([f"kuka_q_{i}" for i in range(1, 7)] + [f"kuka_q_cmd_{i}" for i in range(1, 7)]
                 + [f"lab_base_pos_{a}" for a in "xyz"] + [f"lab_base_quat_{a}" for a in "wxyz"]
                 + [f"kuka_qd_{i}" for i in range(1, 7)] + [f"kuka_flange_pos_{a}" for a in "xyz"]
-                + [f"tau_joint_cmd_{i}" for i in range(1, 8)] + (list(FT_CHANNELS) if self.ft is not None else []))
+                + [f"tau_joint_cmd_{i}" for i in range(1, 8)] + (list(FT_CHANNELS) if self.ft is not None else [])
+                + (list(CLIENT_FACILITY_CHANNELS) if self.client is not None else []))
 
     def lab_base_in_inertial(self) -> pin.SE3:
         """The satellite pose implied by where the KUKA physically put the LWR base."""
@@ -264,12 +303,19 @@ class FacilityPlant(MujocoPlant):
         out[28:35] = self._tau_d  # controller + gravity compensation: what the joint is asked for
         if self.ft is not None:
             self.ft.record(out[35:35 + len(FT_CHANNELS)])
+        if self.client is not None:
+            self.client.record(out[35 + len(FT_CHANNELS):])
 
     def summary_extra(self, trace: dict) -> dict:
         from facility.summary import emulation_metrics
 
-        return {"emulation": emulation_metrics(trace), "kuka": {
+        out = {"emulation": emulation_metrics(trace), "kuka": {
             "period_cycles": self.cfg.kuka_period_cycles, "delay_periods": self.cfg.kuka_delay_periods,
             "interpolate": self.cfg.kuka_interpolate},
             "wrench_feedback": self.wrench_feedback}
+        if self.client is not None:
+            from facility.client_robot.metrics import client_summary
+
+            client_summary(trace, self.client, out)
+        return out
 

@@ -13,6 +13,7 @@ from typing import Literal
 from pydantic import Field, field_validator, model_validator
 
 from facility.client.config import ClientCfg
+from facility.client_robot.config import ClientRobotCfg
 from facility.faults.config import FaultList
 from facility.run_folder import SafeName
 from facility.safety.config import SafetyCfg
@@ -152,6 +153,7 @@ class FacilityCfg(Strict):
     gravity_compensation: bool = Field(True, description="add g(q) for the LWR base's current orientation in the lab")
     feasibility_check: bool = Field(True, description="predict the base motion before the run and refuse runs the KUKA cannot follow")
     wrench_feedback: bool | None = Field(None, description="feed the wrist F/T sensor's compensated wrench into the virtual base integrator (eq. 1 with F_e); null: on when arm.tool has an F/T sensor; false: joint-only integration (F_e = 0)")
+    client_robot: ClientRobotCfg = Field(ClientRobotCfg(), description="with a client: the client's KUKA and the mockup on its flange (docs/contact.md, facility section); unused without a client")
     kuka_timeout_periods: int = Field(10, ge=1, le=10, description="consecutive KUKA command periods without a delivered command the KUKA tolerates; one more and it stops (SafetyStop kuka_command_timeout). 10, the default and the largest: the default Timeout of KUKA RSI 4.x's ETHERNET object")
 
     _h = field_validator("initial_momentum", mode="before")(_vec(6, at_most=1e4))
@@ -215,9 +217,12 @@ class Scenario(Strict):
 
     @field_validator("client")
     @classmethod
-    def _client_on_reference(cls, v, info):
-        if v is not None and info.data.get("plant") == "facility":
-            raise ValueError("the facility plant has no client yet (issue 12's facility side); run the client with plant: reference")
+    def _client_on_the_facility_needs_the_wrist_sensor(cls, v, info):
+        arm = info.data.get("arm")
+        if v is not None and info.data.get("plant") == "facility" and arm is not None \
+                and not (arm.tool is not None and arm.tool.ft_sensor):
+            raise ValueError("a client on the facility needs the wrist F/T sensor (arm.tool with ft_sensor: true): "
+                             "it measures the contact for the servicer's virtual base")
         return v
 
     @field_validator("trajectory")
