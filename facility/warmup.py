@@ -43,7 +43,16 @@ def _dispatchers(scn) -> list:
         from facility.friction import _friction_into
 
         out.append(_friction_into)
+    if _virtual_client(scn):
+        import facility.client.virtual_kernels as vk
+
+        out += [vk.step_into, vk.set_state_into, vk.wrench_to_com_into]
     return out
+
+
+def _virtual_client(scn) -> bool:
+    """The facility renders a client: its virtual rigid body (facility/client/virtual.py) runs each cycle."""
+    return scn.plant == "facility" and getattr(scn, "client", None) is not None
 
 
 def _cache_missing(dispatchers) -> bool:
@@ -81,6 +90,10 @@ def _compile(scn) -> None:
         from facility.friction import warm_up as warm_up_friction
 
         warm_up_friction()
+    if _virtual_client(scn):
+        from facility.client.virtual_kernels import warm_up as warm_up_virtual_client
+
+        warm_up_virtual_client()
 
 
 def warm_up_for(scn, notify: Callable[[str], None] | None = None) -> bool:

@@ -89,3 +89,30 @@ def test_a_warm_cache_is_silent_and_its_index_files_are_found():
     assert warmup._cache_missing(warmup._dispatchers(scn)) is False
     assert warmup.warm_up_for(scn, notify=said.append) is False
     assert said == []
+
+
+def test_a_facility_client_warms_up_the_virtual_client_and_nothing_else_does():
+    """The facility's virtual client (facility/client/virtual_kernels.py) is compiled with the
+    argument types VirtualClient passes, and only when the facility renders a client."""
+    import numpy as np
+
+    import facility.client.virtual_kernels as vk
+    from facility.client.config import ClientCfg
+    from facility.client.virtual import VirtualClient
+
+    hil = load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml")
+    assert vk.step_into not in warmup._dispatchers(hil)
+    sim_client = load_scenario(SCENARIO_DIR / "contact_push_sim.yaml")
+    assert vk.step_into not in warmup._dispatchers(sim_client)
+    # The facility plant with a client (the rig's wiring lifts the schema's refusal; model_copy skips it).
+    hil_client = hil.model_copy(update={"client": ClientCfg()})
+    assert {vk.step_into, vk.set_state_into, vk.wrench_to_com_into} <= set(warmup._dispatchers(hil_client))
+    warmup._compile(hil_client)
+    before = {d: len(d.signatures) for d in (vk.step_into, vk.set_state_into, vk.wrench_to_com_into)}
+    assert all(before.values())
+    c = VirtualClient(ClientCfg().params(), 1e-3, "passive")
+    c.reset(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3))
+    w = np.zeros(6)
+    vk.wrench_to_com_into(np.ones(6), np.eye(3), np.ones(3), w)
+    c.step(w)
+    assert {d: len(d.signatures) for d in before} == before  # the loop's calls compile nothing new
