@@ -43,11 +43,21 @@ def _dispatchers(scn) -> list:
         from facility.friction import _friction_into
 
         out.append(_friction_into)
+    if _ft_sensor(scn):
+        from facility.tool.ft_sensor import process_into
+
+        out.append(process_into)
     if _virtual_client(scn):
         import facility.client.virtual_kernels as vk
 
         out += [vk.step_into, vk.set_state_into, vk.wrench_to_com_into]
     return out
+
+
+def _ft_sensor(scn) -> bool:
+    """The facility reads an F/T sensor: the wrist's (arm.tool with ft_sensor), or the client flange's."""
+    tool = getattr(scn.arm, "tool", None)
+    return scn.plant == "facility" and ((tool is not None and tool.ft_sensor) or getattr(scn, "client", None) is not None)
 
 
 def _virtual_client(scn) -> bool:
@@ -90,6 +100,10 @@ def _compile(scn) -> None:
         from facility.friction import warm_up as warm_up_friction
 
         warm_up_friction()
+    if _ft_sensor(scn):
+        from facility.tool.ft_sensor import warm_up as warm_up_ft
+
+        warm_up_ft()
     if _virtual_client(scn):
         from facility.client.virtual_kernels import warm_up as warm_up_virtual_client
 

@@ -36,10 +36,7 @@ from facility.kuka_ik import KUKA_HOME_Q_RAD
 from facility.kuka_ik.rig import KukaRig, se3
 from facility.models import LWR_PREFIX, TOOL_BODY
 
-try:  # the admittance engineer's virtual client (issue 12 item 3)
-    from facility.client.virtual import VirtualClient, wrench_to_com_into
-except ImportError:  # pragma: no cover - until that branch is merged
-    from facility.client_robot._virtual_standin import VirtualClient, wrench_to_com_into
+from facility.client.virtual import VirtualClient, wrench_to_com_into
 
 __all__ = ["ClientSide", "CLIENT_FACILITY_CHANNELS"]
 

@@ -133,6 +133,13 @@ def rotate_wrench_into(R_a_b, site_mat, w_s, out):
         out[3 + i] = a0 * w_s[3] + a1 * w_s[4] + a2 * w_s[5]
 
 
+def warm_up() -> None:
+    """Compile (or load) ``process_into`` with the argument types ``FTSensor.read`` passes."""
+    z6, z3 = np.zeros(6), np.zeros(3)
+    process_into(z6, z6.copy(), z6.copy(), 1.0, z3, np.eye(3), z6.copy(), z3.copy(), z3.copy(), np.eye(3).ravel(),
+                 np.eye(3), False, np.zeros(6), np.zeros(6), np.zeros(6))
+
+
 class FTSensor:
     """A MuJoCo force + torque sensor pair between a load body and its parent, and its compensation.
 
