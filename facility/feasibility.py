@@ -20,7 +20,7 @@ from controllers.free_floating import FreeFloatingModel, ServicerState
 from controllers.pose_error import pose_error
 from facility.errors import SafetyStop
 
-__all__ = ["predict_base_motion", "check_kuka_feasibility", "BasePrediction"]
+__all__ = ["predict_base_motion", "check_kuka_feasibility", "BasePrediction", "check_client_kuka_feasibility"]
 
 
 @dataclass
@@ -97,3 +97,54 @@ def check_kuka_feasibility(plant, prediction: BasePrediction, check_every_s: flo
     disp = max(float(np.linalg.norm(s.base_pos_m - base0)) for s in prediction.states)
     return {"predicted_max_base_displacement_m": disp,
             "kuka_q_min_deg": np.rad2deg(q_min).tolist(), "kuka_q_max_deg": np.rad2deg(q_max).tolist()}
+
+
+def check_client_kuka_feasibility(plant, duration_s: float, check_every_s: float = 0.02) -> dict:
+    """The client KUKA's IK and limits along the client's predicted free motion.
+
+    The prediction is the torque-free rigid body from the client's initial twist
+    (facility.client.virtual.VirtualClient with zero wrench, at the loop's step); contact
+    and capture change it during the run, which no pre-run prediction knows, so the
+    supervisor's workspace, speed and position rules still watch the client KUKA then.
+    Raises SafetyStop (rule kuka_feasibility) naming the client KUKA, the joint or the
+    reach, the limit and the time of the first violation.
+    """
+    from facility.client.virtual import VirtualClient
+
+    side = plant.client
+    cfg = side.cfg
+    kr = side.kuka
+
+    def refuse(exc: SafetyStop, t: float):
+        return SafetyStop(f"feasibility check refused the run: at t={t:.2f} s the client's predicted motion needs "
+                          f"the client KUKA (base at {list(side.robot_cfg.base_pos_m)} m, yaw "
+                          f"{side.robot_cfg.base_yaw_deg:g} deg, facility.client_robot) beyond a limit: {exc}",
+                          rule="kuka_feasibility", channel=f"client_{exc.channel}" if exc.channel else "client_kuka",
+                          value=exc.value, limit=exc.limit, t_s=float(t))
+
+    if side.start_error is not None:
+        raise refuse(side.start_error, 0.0) from None
+    dt = plant.dt_s
+    vc = VirtualClient(side.params, dt)
+    vc.reset(np.asarray(cfg.pos_m, float), np.asarray(cfg.quat_wxyz, float), np.asarray(cfg.linvel_mps, float),
+             np.asarray(cfg.angvel_radps, float))
+    zero = np.zeros(6)
+    stride = max(1, int(round(check_every_s / dt)))
+    steps = int(round(duration_s / dt))
+    q_warm = kr.q_home.copy()
+    q_prev = q_warm.copy()
+    q_min, q_max = q_warm.copy(), q_warm.copy()
+    for k in range(steps + 1):
+        if k % stride == 0:
+            t = k * dt
+            try:
+                q = kr.ik.solve(side.flange_target_of(pin.SE3(vc.R.copy(), vc.pos_m.copy())), q_warm)
+                if k:
+                    kr.kin.check_velocity(q_prev, q, stride * dt)
+            except SafetyStop as exc:
+                raise refuse(exc, t) from None
+            q_warm, q_prev = q, q
+            np.minimum(q_min, q, out=q_min)
+            np.maximum(q_max, q, out=q_max)
+        vc.step(zero)
+    return {"client_kuka_q_min_deg": np.rad2deg(q_min).tolist(), "client_kuka_q_max_deg": np.rad2deg(q_max).tolist()}

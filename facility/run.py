@@ -85,6 +85,10 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
                                              initial_momentum=scn.servicer_initial_momentum)
             feasibility = check_kuka_feasibility(plant, prediction)
             del prediction  # not needed during the run
+            if getattr(plant, "client", None) is not None:  # the client's KUKA along the client's free motion
+                from facility.feasibility import check_client_kuka_feasibility
+
+                feasibility.update(check_client_kuka_feasibility(plant, scn.duration_s))
         except SafetyStop as exc:  # refused before the start: a run folder that says why
             return _refused(scn, plant, exc, out_dir, record)
         except _NUMERIC_FAILURES as exc:  # the base motion blows up: nothing the KUKA could follow

@@ -60,7 +60,7 @@ class ClientRobotCfg(Strict):
     # client -x (the plate's face) points along the flange z, away from the robot.
     mount_pos_m: tuple[float, float, float] = Field((0.0, 0.0, 0.60), description="the client frame's origin in the flange frame (attachment_site, z out of the flange) [m]; within 2 m")
     mount_quat_wxyz: tuple[float, float, float, float] = Field((_S, 0.0, _S, 0.0), description="the client frame's orientation in the flange frame, wxyz; default: +90 deg about flange y (client -x along flange z)")
-    kuka_home_deg: tuple[float, ...] | None = Field(None, description="the client KUKA's start configuration [deg]; null: the IK solution for the client's initial pose from kuka.xml's keyframe home")
+    kuka_home_deg: tuple[float, ...] | None = Field(None, description="the warm start [deg] of the IK that puts the client KUKA where the mockup renders the client's initial pose (it picks the branch, e.g. A6's turn); null: kuka.xml's keyframe home")
     mockup: MockupCfg = MockupCfg()
 
     _b = field_validator("base_pos_m", mode="before")(_vec(3, at_most=6.0))

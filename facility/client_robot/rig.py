@@ -68,8 +68,11 @@ class ClientSide:
         m = model
         self.cfg, self.robot_cfg, self.dt_s = client_cfg, robot_cfg, dt_s
         self.params = client_cfg.params()
-        home = KUKA_HOME_Q_RAD if robot_cfg.kuka_home_deg is None else np.deg2rad(robot_cfg.kuka_home_deg)
-        self.kuka = KukaRig(m, CLIENT_KUKA_PREFIX, facility_cfg, dt_s, home, name="client KUKA")
+        # The start configuration is the IK solution for the client's initial pose from this
+        # warm start (which picks the branch: e.g. A6's turn).
+        self._warm_start = KUKA_HOME_Q_RAD.copy() if robot_cfg.kuka_home_deg is None \
+            else np.deg2rad(np.asarray(robot_cfg.kuka_home_deg, float))
+        self.kuka = KukaRig(m, CLIENT_KUKA_PREFIX, facility_cfg, dt_s, self._warm_start, name="client KUKA")
         self.body = m.body(CLIENT_BODY).id
         mk = robot_cfg.mockup
         # The mockup model in the sensor (flange) frame: COM and inertia rotated from client axes.
@@ -105,13 +108,14 @@ class ClientSide:
     # ----------------------------------------------------------------- set-up
     def place(self, m: mujoco.MjModel, d: mujoco.MjData, T_lab_inertial: pin.SE3) -> None:
         """Put the client KUKA where the mockup is the client's initial pose (after the servicer's
-        side fixed T_lab_inertial): IK from kuka.xml's keyframe home (or facility.client_robot.
-        kuka_home_deg as given), joints moving with the client's initial twist. ``d`` must hold
+        side fixed T_lab_inertial): IK from kuka.xml's keyframe home (or from facility.
+        client_robot.kuka_home_deg), joints moving with the client's initial twist. ``d`` must hold
         a forward pass of the lab (the robot's base pose is read from it).
 
-        Raises:
-            SafetyStop: the client's initial pose is out of the client KUKA's reach (rule
-                kuka_feasibility, naming the client KUKA).
+        If the client's initial pose is out of the client KUKA's reach, the robot starts at
+        its keyframe home and ``start_error`` holds the SafetyStop (rule kuka_feasibility)
+        that the pre-run feasibility check raises (without that check the first command
+        stops the run).
         """
         c = self.cfg
         self.T_lab_inertial = T_lab_inertial
@@ -121,15 +125,13 @@ class ClientSide:
         kr = self.kuka
         kr.reset(d)
         T_i_c0 = se3(c.pos_m, pin.Quaternion(*c.quat_wxyz).normalized().matrix())
-        if self.robot_cfg.kuka_home_deg is None:
-            try:
-                kr.q_home = kr.ik.solve(self._flange_target_of(T_i_c0), KUKA_HOME_Q_RAD)
-            except SafetyStop as exc:
-                raise SafetyStop(f"the client KUKA cannot reach the client's initial pose from its base at "
-                                 f"{list(self.robot_cfg.base_pos_m)} m, yaw {self.robot_cfg.base_yaw_deg:g} deg "
-                                 f"(facility.client_robot): {exc}", rule="kuka_feasibility",
-                                 channel="client_kuka_flange_pose", value=exc.value, limit=exc.limit,
-                                 t_s=0.0) from None
+        self.start_error = None
+        warm = self._warm_start
+        try:
+            kr.q_home = kr.ik.solve(self._flange_target_of(T_i_c0), warm)
+        except SafetyStop as exc:
+            kr.q_home = warm.copy()
+            self.start_error = exc
         # The flange's initial twist from the client's (rigid mockup), in the robot's base axes.
         w_i = np.asarray(c.angvel_radps, float)
         v_i = np.asarray(c.linvel_mps, float)
@@ -155,6 +157,10 @@ class ClientSide:
         self._k = 0
         if self.gripper is not None:
             self.gripper.reopen(d)
+
+    def flange_target_of(self, T_inertial_client: pin.SE3) -> pin.SE3:
+        """Where the client KUKA's flange must be (its base frame) for the client at ``T_inertial_client``."""
+        return self._flange_target_of(T_inertial_client)
 
     def _flange_target_of(self, T_inertial_client: pin.SE3) -> pin.SE3:
         return self.kuka.T_base_lab * self.T_lab_inertial * T_inertial_client * self.T_client_flange

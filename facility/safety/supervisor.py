@@ -135,6 +135,9 @@ _COLUMN_RULES = (  # (column prefix, rule, unit for messages)
     ("tau_cmd_", "lwr_torque_commanded", "Nm"), ("tau_joint_cmd_", "lwr_torque_commanded", "Nm"),
     ("tau_sensor_", "lwr_torque_sensed", "Nm"), ("kuka_qd_", "kuka_joint_velocity", "rad/s"),
     ("kuka_q_", "kuka_joint_position", "rad"), ("kuka_flange_pos_", "kuka_workspace", "m"),
+    # The client's KUKA (facility with a client): the same rules, its own columns.
+    ("client_kuka_qd_", "kuka_joint_velocity", "rad/s"), ("client_kuka_q_", "kuka_joint_position", "rad"),
+    ("client_kuka_flange_pos_", "kuka_workspace", "m"),
 )
 
 
@@ -198,6 +201,14 @@ class Supervisor:
                   "emulation_position", "lab_base_pos")
             group(_QUAT_ANGLE, col["base_quat_w"], col["lab_base_quat_w"], 0,
                   math.radians(cfg.max_emulation_error_deg), 0.0, "emulation_orientation", "lab_base_quat")
+            if "client_kuka_q_1" in col:  # the client's KUKA: the same limits (its flange box in its base frame)
+                self._bound(col, "client_kuka_q", lim.kuka_lower_rad + km, lim.kuka_upper_rad - km, n=6)
+                self._bound(col, "client_kuka_qd", -kspeed, kspeed, n=6)
+                self._bound(col, "client_kuka_flange_pos", box_lo, box_hi, names="xyz")
+                group(_DIST3, col["client_pos_x"], col["lab_client_pos_x"], 0, cfg.max_emulation_error_m, 0.0,
+                      "emulation_position", "lab_client_pos")
+                group(_QUAT_ANGLE, col["client_quat_w"], col["lab_client_quat_w"], 0,
+                      math.radians(cfg.max_emulation_error_deg), 0.0, "emulation_orientation", "lab_client_quat")
         self.groups = np.array(groups, dtype=np.int64).reshape(-1, 4)
         self.group_limits = np.array(glimits, float)
         self.group_gains = np.array(ggains, float)
