@@ -47,10 +47,34 @@ def _dispatchers(scn) -> list:
         from facility.tool.ft_sensor import process_into
 
         out.append(process_into)
+    out += [d for d, _ in _contact_kernels(scn)]
     if _virtual_client(scn):
         import facility.client.virtual_kernels as vk
 
         out += [vk.step_into, vk.set_state_into, vk.wrench_to_com_into]
+    return out
+
+
+def _contact_kernels(scn) -> list:
+    """(dispatcher, warm-up call) of issue 12's kernels this scenario runs: the wrench term of
+    the virtual base (wrench feedback), the target-relative reference, the facility's
+    handle pose of the virtual client."""
+    out = []
+    z3, z6, q1 = np.zeros(3), np.zeros(6), np.array([1.0, 0.0, 0.0, 0.0])
+    if scn.plant == "facility" and scn.wrench_feedback:
+        from facility.base_integrator.wrench import wrench_impulse_into
+
+        out.append((wrench_impulse_into, lambda: wrench_impulse_into(z6, z3, z3.copy(), q1, 0.001, z6.copy(),
+                                                                    z6.copy(), False, z6.copy(), z3.copy(), 1.0)))
+    if scn.trajectory.relative_to is not None:
+        from controllers.relative_trajectory import compose_into
+
+        out.append((compose_into, lambda: compose_into(z3, np.eye(3), z3, z3, z3, np.eye(3), z6, z6, z3.copy(),
+                                                       np.eye(3), z6.copy(), z6.copy())))
+    if _virtual_client(scn):
+        from controllers.kernels import cross_into
+
+        out.append((cross_into, lambda: cross_into(z3, z3, z3.copy())))
     return out
 
 
@@ -104,6 +128,8 @@ def _compile(scn) -> None:
         from facility.tool.ft_sensor import warm_up as warm_up_ft
 
         warm_up_ft()
+    for _, call in _contact_kernels(scn):
+        call()
     if _virtual_client(scn):
         from facility.client.virtual_kernels import warm_up as warm_up_virtual_client
 

@@ -218,3 +218,16 @@ def test_mockup_frame_inertia_is_what_mujoco_computes_for_its_edges():
     m = spec.compile()
     assert m.body_mass[1] == pytest.approx(mass)
     assert np.allclose(np.sort(m.body_inertia[1]), np.sort(edge_frame_inertia(mass, (a, b, c))), rtol=1e-4)
+
+
+def test_without_wrench_feedback_the_virtual_servicer_misses_the_recoil(tmp_path, push):
+    # facility.wrench_feedback false: the wrist sensor still measures, the virtual base
+    # ignores it (eq. 1 with F_e = 0): the servicer's recoil is lost and with it the
+    # conservation of the two virtual systems' total momentum (docs/contact.md figures).
+    _, (s_ref, _) = push
+    s, _ = _run(tmp_path, "contact_push_hil", {"facility.wrench_feedback": False})
+    assert s["status"] == "ok"
+    dr = s_ref["base"]["max_displacement_m"]
+    assert abs(s["base"]["max_displacement_m"] - dr) > 0.5 * dr
+    tot = s["momentum"]["total"]
+    assert tot["max_linear_drift_Ns"] == pytest.approx(s["contact"]["impulse_Ns"], rel=0.02)

@@ -44,7 +44,8 @@ print(json.dumps({"before": before, "after": signatures()}))
 """
 
 
-@pytest.mark.parametrize("name", ["paper_sim_jt", "paper_sim_fl_flex", "paper_hil_jt", "hil_jt_sensor_faults"])
+@pytest.mark.parametrize("name", ["paper_sim_jt", "paper_sim_fl_flex", "paper_hil_jt", "hil_jt_sensor_faults",
+                                  "contact_push_hil", "capture_tumbling_hil"])
 def test_after_the_warm_up_a_run_compiles_nothing_and_only_its_own_law_was_compiled(name):
     proc = subprocess.run([sys.executable, "-c", _PROBE, str(SCENARIO_DIR / f"{name}.yaml")], cwd=REPO,
                           capture_output=True, text=True, timeout=600)
