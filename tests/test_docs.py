@@ -19,10 +19,12 @@ def test_scenario_reference_is_generated_from_the_current_schema():
 def test_trace_schema_doc_names_every_column():
     doc = (ROOT / "docs" / "trace_schema.md").read_text()
     from facility.client.client_io import CLIENT_CHANNELS
+    from facility.client_robot.rig import CLIENT_FACILITY_CHANNELS
     from facility.tool.ft_sensor import FT_CHANNELS
 
     extra = ([f"kuka_q_{i}" for i in range(1, 7)] + [f"lab_base_pos_{a}" for a in "xyz"] + list(FT_CHANNELS)
-             + [c for c in CLIENT_CHANNELS if c not in FT_CHANNELS])
+             + [c for c in CLIENT_CHANNELS if c not in FT_CHANNELS]
+             + [c for c in CLIENT_FACILITY_CHANNELS if c not in CLIENT_CHANNELS])
     for col in trace_columns(True, extra):
         stem = re.sub(r"_(\d|[xyzw]|[ft][xyz])$", "", col)
         assert stem in doc, f"docs/trace_schema.md does not document {col}"
