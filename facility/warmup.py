@@ -73,8 +73,10 @@ def _contact_kernels(scn) -> list:
                                                        np.eye(3), z6.copy(), z6.copy())))
     if _virtual_client(scn):
         from controllers.kernels import cross_into
+        from facility.client_robot import kernels as crk
 
         out.append((cross_into, lambda: cross_into(z3, z3, z3.copy())))
+        out.append((crk.flange_wrench_to_com_into, crk.warm_up))
     return out
 
 

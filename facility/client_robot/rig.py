@@ -36,7 +36,8 @@ from facility.kuka_ik import KUKA_HOME_Q_RAD
 from facility.kuka_ik.rig import KukaRig, se3
 from facility.models import LWR_PREFIX, TOOL_BODY
 
-from facility.client.virtual import VirtualClient, wrench_to_com_into
+from facility.client.virtual import VirtualClient
+from facility.client_robot.kernels import flange_wrench_to_com_into
 
 __all__ = ["ClientSide", "CLIENT_FACILITY_CHANNELS"]
 
@@ -155,6 +156,9 @@ class ClientSide:
                            np.asarray(c.linvel_mps, float), np.asarray(c.angvel_radps, float))
         self.contact_impulse_Ns[:] = 0.0
         self._k = 0
+        # Views into d's buffers (they stay put for d's lifetime).
+        self._d_xpos, self._d_xmat = d.xpos[self.body], d.xmat[self.body]
+        self._d_site_mat = d.site_xmat[self.ft.site]
         if self.gripper is not None:
             self.gripper.reopen(d)
 
@@ -170,19 +174,17 @@ class ClientSide:
         self.kuka.read(d)
         self.ft.read(m, d)
         # The client pose implied by where the client KUKA put the mockup, inertial.
-        pose_chain_into(self._R_il, self._p_il, d.xpos[self.body], d.xmat[self.body], self._eye, self._zero3,
+        pose_chain_into(self._R_il, self._p_il, self._d_xpos, self._d_xmat, self._eye, self._zero3,
                         self.lab_pos, self.lab_rot)
 
     def advance(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         """The virtual client over the interval just ended (none before the first), then the gripper."""
         if self._k > 0:
-            R_is = self._R_is
-            np.dot(self._R_il, d.site_xmat[self.ft.site].reshape(3, 3), out=R_is)
-            np.dot(R_is, self._p_s_com, out=self._r_i)
-            self._r_i *= -1.0  # client COM -> sensor origin
-            wrench_to_com_into(self.ft.compensated, R_is, self._r_i, self.wrench_com_i)
+            # Sensor axes in inertial axes (the measured flange attitude), the lever COM ->
+            # sensor origin from the mount, the wrench about the COM (wrench_to_com_into).
+            flange_wrench_to_com_into(self._R_il, self._d_site_mat, self._p_s_com, self.ft.compensated, self.dt_s,
+                                      self._R_is, self._r_i, self.wrench_com_i, self.contact_impulse_Ns)
             self.virtual.step(self.wrench_com_i)
-            self.contact_impulse_Ns += self.wrench_com_i[:3] * self.dt_s
         self._k += 1
         if self.gripper is not None:
             self.gripper.update(m, d, d.time)

@@ -83,6 +83,8 @@ class KukaRig:
         self._R_base_lab = np.eye(3)
         self._p_lab_base = np.zeros(3)
         self._base_at_origin = True
+        self._bound = None
+        self._tmp3 = np.zeros(3)
 
     # ----------------------------------------------------------------- set-up
     def place(self, d: mujoco.MjData, qd0_radps: np.ndarray | None = None) -> None:
@@ -134,13 +136,28 @@ class KukaRig:
     # ----------------------------------------------------------------- per cycle
     def read(self, d: mujoco.MjData) -> None:
         """Encoders and the flange position (base frame) of the instant ``d`` holds."""
-        self.q[:] = d.qpos[self.q_adr]
-        self.qd[:] = d.qvel[self.v_adr]
-        if self._base_at_origin:
-            self.flange_pos[:] = d.site_xpos[self.flange_site]
+        if d is not self._bound:
+            self._bind(d)
+        if self._views:
+            self.q[:] = self._d_q
+            self.qd[:] = self._d_qd
         else:
-            np.subtract(d.site_xpos[self.flange_site], self._p_lab_base, out=self.flange_pos)
-            self.flange_pos[:] = self._R_base_lab @ self.flange_pos
+            self.q[:] = d.qpos[self.q_adr]
+            self.qd[:] = d.qvel[self.v_adr]
+        if self._base_at_origin:
+            self.flange_pos[:] = self._d_flange
+        else:
+            np.subtract(self._d_flange, self._p_lab_base, out=self._tmp3)
+            np.dot(self._R_base_lab, self._tmp3, out=self.flange_pos)
+
+    def _bind(self, d: mujoco.MjData) -> None:
+        """Views into d's buffers (they stay put for d's lifetime); basic slices only (an index array copies)."""
+        self._bound = d
+        self._views = isinstance(self.q_adr, slice) and isinstance(self.v_adr, slice) and isinstance(self.act, slice)
+        if self._views:
+            self._d_q, self._d_qd = d.qpos[self.q_adr], d.qvel[self.v_adr]
+            self._d_bias, self._d_ctrl = d.qfrc_bias[self.v_adr], d.ctrl[self.act]
+        self._d_flange = d.site_xpos[self.flange_site]
 
     def hold(self) -> None:
         """Controlled stop: hold where the robot is (no more IK, zero commanded speed)."""
@@ -190,10 +207,17 @@ class KukaRig:
 
     def _servo(self, d: mujoco.MjData, q_c: np.ndarray, qd_c: np.ndarray) -> None:
         self.q_cmd[:] = q_c
+        if d is not self._bound:
+            self._bind(d)
         # The KUKA's own model-based feed-forward (gravity and Coriolis of robot + payload).
-        servo_into(q_c, qd_c, d.qpos[self.q_adr], d.qvel[self.v_adr], d.qfrc_bias[self.v_adr],
-                   self.kp, self.kd, self.ki, self._integral, self.dt_s, self.tau_limit, self.tau)
-        d.ctrl[self.act] = self.tau
+        if self._views:
+            servo_into(q_c, qd_c, self._d_q, self._d_qd, self._d_bias, self.kp, self.kd, self.ki, self._integral,
+                       self.dt_s, self.tau_limit, self.tau)
+            self._d_ctrl[:] = self.tau
+        else:
+            servo_into(q_c, qd_c, d.qpos[self.q_adr], d.qvel[self.v_adr], d.qfrc_bias[self.v_adr],
+                       self.kp, self.kd, self.ki, self._integral, self.dt_s, self.tau_limit, self.tau)
+            d.ctrl[self.act] = self.tau
 
     # ----------------------------------------------------------------- start moving
     def joint_velocity_for(self, v_flange_base: np.ndarray, w_flange_base: np.ndarray) -> np.ndarray:

@@ -180,6 +180,17 @@ class FTSensor:
         self._site_obj = int(mujoco.mjtObj.mjOBJ_SITE)
         self._eye = np.eye(3)
         self._scratch = np.zeros(6)
+        self._bound = None
+
+    def _bind(self, d: mujoco.MjData) -> None:
+        sd = d.sensordata
+        self._sd_f = sd[self._f_adr:self._f_adr + 3]
+        self._sd_t = sd[self._t_adr:self._t_adr + 3]
+        self._cfrc = d.cfrc_ext[self.body]
+        self._ref = d.subtree_com[self.root]
+        self._spos = d.site_xpos[self.site]
+        self._smat = d.site_xmat[self.site]
+        self._bound = d
 
     def read(self, m: mujoco.MjModel, d: mujoco.MjData, faults=None, R_a_world: np.ndarray | None = None,
              out_a: np.ndarray | None = None) -> None:
@@ -187,20 +198,20 @@ class FTSensor:
         docstring); with ``R_a_world`` (3x3, world -> axes a) also write the compensated wrench
         in axes a into ``out_a`` (6,). ``faults``: an object whose ``ft(raw, t_s)`` faults
         the reading in place (the injector's, for the wrist), or None."""
-        sd = d.sensordata
+        if d is not self._bound:  # views into d's buffers (they stay put for d's lifetime)
+            self._bind(d)
         raw = self.raw
-        raw[:3] = sd[self._f_adr:self._f_adr + 3]
-        raw[3:] = sd[self._t_adr:self._t_adr + 3]
+        raw[:3] = self._sd_f
+        raw[3:] = self._sd_t
         raw *= -1.0
         if faults is not None:
             faults.ft(raw, d.time)
         mujoco.mj_objectAcceleration(m, d, self._site_obj, self.site, self._acc, 1)
         mujoco.mj_objectVelocity(m, d, self._site_obj, self.site, self._vel, 1)
         want = R_a_world is not None
-        process_into(raw, self._acc, self._vel, self.mass_kg, self.com_m, self.inertia, d.cfrc_ext[self.body],
-                     d.subtree_com[self.root], d.site_xpos[self.site], d.site_xmat[self.site],
-                     R_a_world if want else self._eye, want, self.compensated, self.truth,
-                     out_a if want else self._scratch)
+        process_into(raw, self._acc, self._vel, self.mass_kg, self.com_m, self.inertia, self._cfrc,
+                     self._ref, self._spos, self._smat, R_a_world if want else self._eye, want, self.compensated,
+                     self.truth, out_a if want else self._scratch)
         self.in_contact = 0.0
         if self.probe_geom >= 0 and d.ncon:
             g1, g2 = d.contact.geom1[:d.ncon], d.contact.geom2[:d.ncon]
