@@ -124,16 +124,20 @@ def test_both_ft_sensors_measure_the_contact_and_each_others_reaction(push):
     assert np.abs(columns(tr, "ft_client_comp", W6)[~inc & (tr["t_s"] > 0.01)]).max() <= 1e-6
 
 
-def test_wrist_sensor_noise_is_what_remains_between_the_compensated_reading_and_the_truth(tmp_path):
-    std = 0.2  # N
+def test_sensor_noise_is_what_remains_between_the_compensated_readings_and_the_truth(tmp_path):
+    # ft_noise on each sensor (the client's through sensor: client): during contact and out
+    # of it, compensated reading minus MuJoCo's true wrench is the noise, per sensor.
+    std_w, std_c = 0.2, 0.5  # N
     s, tr = _run(tmp_path, "contact_push_hil", {"duration_s": 3.5, "faults": [
-        {"type": "ft_noise", "force_std_N": std, "torque_std_Nm": 0.01}]})
+        {"type": "ft_noise", "force_std_N": std_w, "torque_std_Nm": 0.01},
+        {"type": "ft_noise", "sensor": "client", "force_std_N": std_c, "torque_std_Nm": 0.02}]})
     assert s["status"] == "ok"
-    res = columns(tr, "ft_comp", W6)[:, :3] - columns(tr, "contact", W6)[:, :3]
     inc = tr["in_contact"] > 0.5
     assert inc.sum() > 20
-    assert np.std(res[inc]) == pytest.approx(std, rel=0.25)
-    assert np.std(res[~inc]) == pytest.approx(std, rel=0.05)
+    for comp, true, std in (("ft_comp", "contact", std_w), ("ft_client_comp", "contact_client", std_c)):
+        res = columns(tr, comp, W6)[:, :3] - columns(tr, true, W6)[:, :3]
+        assert np.std(res[inc]) == pytest.approx(std, rel=0.25), comp
+        assert np.std(res[~inc]) == pytest.approx(std, rel=0.05), comp
 
 
 def test_capture_tumbling_on_the_facility_holds_the_stack_and_its_momentum(tmp_path):

@@ -93,6 +93,7 @@ class ClientSide:
         if g is not None:
             self.gripper = Gripper(m, data, LWR_PREFIX + TOOL_BODY, GRASP_SITE, g.target, g.close_at_t_s,
                                    g.max_distance_m, g.max_speed_mps, g.after_t_s)
+        self.ft_faults = None  # set by the plant: the injector's faults of this sensor (facility.faults)
         self.lab_pos = np.zeros(3)
         self.lab_rot = np.eye(3)
         self.wrench_com_i = np.zeros(6)
@@ -172,7 +173,7 @@ class ClientSide:
     # ----------------------------------------------------------------- stages
     def sense(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         self.kuka.read(d)
-        self.ft.read(m, d)
+        self.ft.read(m, d, self.ft_faults)
         # The client pose implied by where the client KUKA put the mockup, inertial.
         pose_chain_into(self._R_il, self._p_il, self._d_xpos, self._d_xmat, self._eye, self._zero3,
                         self.lab_pos, self.lab_rot)

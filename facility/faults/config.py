@@ -230,6 +230,7 @@ class FtNoiseFault(_Windowed):
     """White Gaussian noise on the wrist F/T sensor's six channels (needs arm.tool with ft_sensor; facility plant)."""
 
     type: Literal["ft_noise"]
+    sensor: Literal["wrist", "client"] = Field("wrist", description="which F/T sensor: the LWR's wrist sensor, or the client KUKA's flange sensor (facility with client:)")
     force_std_N: float = Field(0.0, ge=0, le=1000, allow_inf_nan=False, description="standard deviation of each force channel [N]")
     torque_std_Nm: float = Field(0.0, ge=0, le=100, allow_inf_nan=False, description="standard deviation of each torque channel [Nm]")
 
@@ -244,6 +245,7 @@ class FtBiasFault(_Windowed):
     """A constant offset on the wrist F/T sensor's readings, sensor frame (needs arm.tool with ft_sensor; facility plant)."""
 
     type: Literal["ft_bias"]
+    sensor: Literal["wrist", "client"] = Field("wrist", description="which F/T sensor: the LWR's wrist sensor, or the client KUKA's flange sensor (facility with client:)")
     force_N: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="force offset, sensor axes [N]; each within +-1e3")
     torque_Nm: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="torque offset, sensor axes [Nm]; each within +-1e2")
 
@@ -310,12 +312,15 @@ def check_faults_against_scenario(faults: tuple, info: ValidationInfo) -> tuple:
             problems.append(f"{where}: encoders: motor needs flexible joints; rigid joints have only the link encoder")
         if f.type in KUKA_FAULTS and plant is not None and plant != "facility":
             problems.append(f"{where}: KUKA faults need plant: facility (the {plant} plant has no KUKA)")
-        if f.type in FT_FAULTS:
+        if f.type in FT_FAULTS and f.sensor == "client":
+            if data.get("client") is None:
+                problems.append(f"{where}: sensor: client needs a client (the client: block) on the facility")
+        elif f.type in FT_FAULTS:
             arm = data.get("arm")
             if arm is not None and (arm.tool is None or not arm.tool.ft_sensor):
                 problems.append(f"{where}: F/T-sensor faults need the wrist F/T sensor (arm.tool with ft_sensor: true)")
             if plant is not None and plant != "facility":
-                problems.append(f"{where}: F/T-sensor faults need plant: facility (the wrist sensor is read there)")
+                problems.append(f"{where}: F/T-sensor faults need plant: facility (the F/T sensors are read there)")
         if f.type == "model_mismatch" and f.tool_mass_scale != 1.0 and data.get("arm") is not None \
                 and (data["arm"].tool is None or data["arm"].tool.mass_kg == 0.0):
             problems.append(f"{where}: tool_mass_scale needs a tool with mass (arm.tool.mass_kg > 0)")

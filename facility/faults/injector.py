@@ -113,7 +113,7 @@ class FaultInjector:
         streams = np.random.SeedSequence(int(seed)).spawn(len(faults))
         R = np.eye(3) if R_world_inertial is None else np.asarray(R_world_inertial, float).reshape(3, 3)
         windows, entries, noise_rngs = [], [], []  # sensor faults
-        brakes, wrenches, drops, delays, ft = [], [], [], [], []
+        brakes, wrenches, drops, delays, ft, ft_client = [], [], [], [], [], []
         self.faults = []
         for i, f in enumerate(faults):
             if not isinstance(f, RUNTIME_FAULTS):
@@ -152,9 +152,11 @@ class FaultInjector:
                 wrenches.append((k0, k1, R @ np.asarray(f.force_N, float), R @ np.asarray(f.torque_Nm, float)))
             elif isinstance(f, FtNoiseFault):
                 std = np.array([f.force_std_N] * 3 + [f.torque_std_Nm] * 3)
-                ft.append([k0, k1, std, None, rng, np.zeros((NOISE_BLOCK, 6)), NOISE_BLOCK])
+                (ft if f.sensor == "wrist" else ft_client).append(
+                    [k0, k1, std, None, rng, np.zeros((NOISE_BLOCK, 6)), NOISE_BLOCK])
             elif isinstance(f, FtBiasFault):
-                ft.append([k0, k1, None, np.array([*f.force_N, *f.torque_Nm]), None, None, 0])
+                (ft if f.sensor == "wrist" else ft_client).append(
+                    [k0, k1, None, np.array([*f.force_N, *f.torque_Nm]), None, None, 0])
             elif isinstance(f, KukaCommandDropFault):
                 drops.append((k0, k1, f.probability, rng if f.probability < 1.0 else None))
             elif isinstance(f, KukaCommandDelayFault):
@@ -182,6 +184,9 @@ class FaultInjector:
         self._delays = delays
         self._ft = ft
         self.has_ft_faults = bool(ft)
+        self._ft_client = ft_client
+        # The client KUKA's flange sensor (facility with a client): None without its faults.
+        self.client_ft = _ClientFT(self) if ft_client else None
         self._tool_body = int(tool_body)
         self._tool_site = int(tool_site)
         self._wrench_on = False
@@ -257,8 +262,15 @@ class FaultInjector:
 
     def ft(self, wrench: np.ndarray, t_s: float) -> None:
         """Fault the wrist F/T reading ``wrench`` (6,, sensor frame, in place) at time t_s."""
+        self._fault_ft(self._ft, wrench, t_s)
+
+    def ft_client(self, wrench: np.ndarray, t_s: float) -> None:
+        """Fault the client flange F/T reading ``wrench`` (6,, sensor frame, in place) at time t_s."""
+        self._fault_ft(self._ft_client, wrench, t_s)
+
+    def _fault_ft(self, faults: list, wrench: np.ndarray, t_s: float) -> None:
         k = int(t_s * self._inv_dt + 0.5)
-        for e in self._ft:
+        for e in faults:
             if not e[0] <= k < e[1]:
                 continue
             if e[2] is not None:  # noise: one row of six standard normals per active cycle
@@ -307,3 +319,12 @@ def make_injector(faults, **kwargs) -> FaultInjector | None:
     if not faults or not any(isinstance(f, RUNTIME_FAULTS) for f in faults):
         return None
     return FaultInjector(faults, **kwargs)
+
+
+class _ClientFT:
+    """The injector's faults of the client flange sensor, as FTSensor.read takes them (``ft``)."""
+
+    __slots__ = ("ft",)
+
+    def __init__(self, injector: FaultInjector) -> None:
+        self.ft = injector.ft_client

@@ -136,6 +136,8 @@ class FacilityPlant(MujocoPlant):
         self._step_faults = self.faults if self.faults is not None and self.faults.has_step_faults else None
         self._kuka_faults = self.faults if self.faults is not None and self.faults.has_kuka_faults else None
         self._ft_faults = self.faults if self.faults is not None and self.faults.has_ft_faults else None
+        if self.client is not None and self.faults is not None:
+            self.client.ft_faults = self.faults.client_ft  # None without faults of the flange sensor
 
     @classmethod
     def from_scenario(cls, scn, satellite, mount, joints, q0_rad):
