@@ -33,8 +33,8 @@ class MockupCfg(Strict):
     # An aluminium frame of the client's outer size (40 x 40 mm profile at ~1.5 kg/m, 12
     # edges of the 1.10 x 0.95 x 1.22 m box: 13 m, ~20 kg) with the front plate, the handle
     # and the sensor adapter (~10 kg): 30 kg, a plausible engineering value, a quarter of the
-    # KR 120's 120 kg rated payload (its static moment at the 0.6 m mount, 177 N m, is
-    # within the A5 limit of kuka.xml, 280 N m).
+    # KR 120's 120 kg rated payload (its static moment at the 0.6 m mount, 177 N m, is below
+    # the rated payload's 280 N m at A5 in kuka.xml's header, far inside A5's 1200 N m drive).
     mass_kg: float = Field(30.0, gt=0.0, le=120.0, allow_inf_nan=False, description="mockup mass [kg]; at most the KR 120's rated payload, 120 kg")
     com_m: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="mockup COM in the client frame [m] (the frame of client: plate_pos_m, handle_pos_m); within 1 m")
     inertia_kgm2: tuple[float, float, float] | None = Field(None, description="principal inertia about the mockup COM, client axes [kg m^2]; null: that of a frame of 12 uniform edges of the client's box (facility.client_robot.mockup.edge_frame_inertia)")
