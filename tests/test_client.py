@@ -173,9 +173,11 @@ def test_bad_client_input_is_one_line_exit_2_nothing_written(tmp_path, old, new,
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["scen"]
 
 
-def test_client_on_the_facility_plant_is_refused(tmp_path):
-    proc = cli("run", PUSH, "--set", "plant=facility", "--out", tmp_path / "run")
-    assert_one_clear_line(proc, "client", "facility plant has no client")
+def test_client_on_the_facility_without_the_wrist_sensor_is_refused(tmp_path):
+    # The facility renders a client (tests/test_facility_contact.py), but only with the wrist
+    # F/T sensor that measures the contact for the virtual base.
+    proc = cli("run", PUSH, "--set", "plant=facility", "--set", "arm.tool.ft_sensor=false", "--out", tmp_path / "run")
+    assert_one_clear_line(proc, "client", "needs the wrist F/T sensor")
     assert list(tmp_path.iterdir()) == []
 
 

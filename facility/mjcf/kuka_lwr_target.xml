@@ -8,6 +8,11 @@
     in the joint variant the scenario asks for, so the arm is still described once.
   * The target satellite mockup: a mocap body (kinematically movable, for tumbling-target
     work later) on its own fixture, with a grasp frame (site "target/grasp").
+  * With a client (a scenario's client: block, plant facility) the lab gains a second KUKA
+    of the same kuka.xml (prefix "client_kuka/") carrying the client mockup through a
+    flange F/T sensor, and the bolted mockup above is removed: facility.client_robot.mockup
+    attaches them to this scene at build time, so a run without a client compiles exactly
+    this file (and pays nothing for the second robot).
 
   Frames: world = lab frame, z up, x from the KUKA toward the target fixture.
   Nothing collides by default (contype/conaffinity 0): the paper's experiment has no
