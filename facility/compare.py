@@ -10,6 +10,13 @@ A run passes when, in every row, the max absolute difference is within its toler
 The default tolerance of a group bounds its norm and, by default, each of its channels;
 ``--tolerance NAME=VALUE`` overrides a group (its norm and every channel of it not named
 itself) or a single channel (that channel only), in the group's report unit.
+
+The paper's groups are in every run. The contact groups (client state, F/T sensors, the
+true contact wrench, the lab-rendered client; issue 12) are optional: compared where both
+runs have them, skipped without a word where neither has (the paper's runs), and listed as
+"not compared" with the side that lacks them where only one has (the facility-only
+``ft_client_*`` and ``lab_client_*`` against a reference run). A channel ``*_quat`` is the
+angle between the two runs' quaternions.
 """
 
 from __future__ import annotations
@@ -25,7 +32,7 @@ from facility.errors import RunDirError
 from facility.summary import quat_angle_deg
 from facility.trace import JOURNAL_NAME, TRACE_NAME, read_trace
 
-__all__ = ["RunDirError", "RunData", "load_run", "Group", "GROUPS", "Row", "Comparison",
+__all__ = ["RunDirError", "RunData", "load_run", "Group", "GROUPS", "Row", "NotCompared", "Comparison",
            "parse_tolerances", "compare_runs", "format_table", "write_json", "COMPARE_NAME"]
 
 COMPARE_NAME = "compare.json"
@@ -84,6 +91,7 @@ class Group:
         scale: factor from the trace unit to the report unit.
         tolerance: default bound on the max absolute difference [report unit].
         why: where the default comes from.
+        optional: compared only where both runs have it (module docstring).
     """
 
     name: str
@@ -92,11 +100,50 @@ class Group:
     scale: float
     tolerance: float
     why: str
+    optional: bool = False
+
+    def columns(self) -> tuple[str, ...]:
+        """The trace columns the group reads (a ``*_quat`` channel reads its four)."""
+        return tuple(col for c in self.channels
+                     for col in ((f"{c}_{k}" for k in _WXYZ) if c.endswith("_quat") else (c,)))
 
 
 def _j(prefix: str) -> tuple[str, ...]:
     return tuple(f"{prefix}_{i}" for i in range(1, 8))
 
+
+_W = ("fx", "fy", "fz", "tx", "ty", "tz")
+
+
+def _w(prefix: str, part: str) -> tuple[str, ...]:
+    return tuple(f"{prefix}_{a}" for a in (_W[:3] if part == "force" else _W[3:]))
+
+
+# Contact (issue 12), optional. Not yet measured on an ideal facility contact run (the rig's
+# _hil scenarios are not on this branch): the defaults are issue 12's acceptance bounds
+# where it has one, else the servicer's bound of the same kind, else as said.
+_FORCE_WHY = ("5 % (issue 12's relative bound) of the 39 N impact peak of contact_push_sim, the largest "
+              "contact force of the scenarios; a 1 ms shift of the impact moves the force by more: loosen it then")
+_TORQUE_WHY = "the force bound (2 N) at the probe's ~0.1 m lever from the sensor origin"
+CONTACT_GROUPS: tuple[Group, ...] = (
+    Group("client_position", tuple(f"client_pos_{a}" for a in _XYZ), "mm", 1e3, 1.0,
+          "the servicer's base_position bound; a 0.2 mm/s velocity error (issue 12's bound) makes 1 mm in 5 s", True),
+    Group("client_orientation", ("client_quat",), "deg", 1.0, 0.05, "the servicer's base_orientation bound", True),
+    Group("client_linear_velocity", tuple(f"client_linvel_{a}" for a in _XYZ), "mm/s", 1e3, 0.2,
+          "issue 12's acceptance: the client's post-contact velocity within 0.2 mm/s", True),
+    Group("client_angular_velocity", tuple(f"client_angvel_{a}" for a in _XYZ), "deg/s", math.degrees(1.0), 0.02,
+          "issue 12's acceptance: the client's post-contact angular velocity within 0.02 deg/s", True),
+    Group("contact_force", _w("contact", "force"), "N", 1.0, 2.0, _FORCE_WHY, True),
+    Group("contact_torque", _w("contact", "torque"), "N m", 1.0, 0.2, _TORQUE_WHY, True),
+    Group("ft_wrist_force", _w("ft_wrist", "force"), "N", 1.0, 2.0, _FORCE_WHY, True),
+    Group("ft_wrist_torque", _w("ft_wrist", "torque"), "N m", 1.0, 0.2, _TORQUE_WHY, True),
+    Group("ft_client_force", _w("ft_client", "force"), "N", 1.0, 2.0, _FORCE_WHY, True),
+    Group("ft_client_torque", _w("ft_client", "torque"), "N m", 1.0, 0.2, _TORQUE_WHY, True),
+    Group("lab_client_position", tuple(f"lab_client_pos_{a}" for a in _XYZ), "mm", 1e3, 1.0,
+          "the client_position bound (facility runs only)", True),
+    Group("lab_client_orientation", ("lab_client_quat",), "deg", 1.0, 0.05,
+          "the client_orientation bound (facility runs only)", True),
+)
 
 # Defaults: what an ideal facility (rigid joints, no friction, 1 ms KUKA interface, no
 # delay; the IDEAL overrides of tests/test_sim_vs_facility.py) must achieve against the
@@ -118,6 +165,7 @@ GROUPS: tuple[Group, ...] = (
           "~10 mm/s at the tool, a quarter of the move's peak speed; ideal: 0.004 rad/s (end of the move)"),
     Group("torque_command", _j("tau_cmd"), "N m", 1.0, 0.5,
           "K_P (1000 N/m) x the 0.5 mm bound = 0.5 N at the tool, ~0.5 N m at the joints; ideal: 0.05 N m"),
+    *CONTACT_GROUPS,
 )
 _GROUP_OF = {c: g for g in GROUPS for c in g.channels}
 _BY_NAME = {g.name: g for g in GROUPS}
@@ -141,6 +189,15 @@ class Row:
 
 
 @dataclass(frozen=True)
+class NotCompared:
+    """An optional group only one run has: ``missing_in`` is "A" or "B", ``columns`` the absent ones."""
+
+    group: str
+    missing_in: str
+    columns: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class Comparison:
     run_a: str
     run_b: str
@@ -151,6 +208,7 @@ class Comparison:
     samples: int
     grid: str
     rows: tuple[Row, ...]
+    not_compared: tuple[NotCompared, ...] = ()
 
     @property
     def passed(self) -> bool:
@@ -161,7 +219,9 @@ class Comparison:
         return [r for r in self.rows if not r.passed]
 
     def to_dict(self) -> dict:
-        d = {k: v for k, v in asdict(self).items() if k != "rows"}
+        d = {k: v for k, v in asdict(self).items() if k not in ("rows", "not_compared")}
+        d["not_compared"] = [{"group": n.group, "missing_in": n.missing_in, "columns": list(n.columns)}
+                             for n in self.not_compared]
         d["passed"] = self.passed
         d["tolerance_rule"] = "max |B - A| <= tolerance, in each row's unit"
         d["rows"] = [{**{k: _finite_or_none(v) for k, v in asdict(r).items()}, "passed": r.passed}
@@ -227,20 +287,35 @@ def _continuous_quat(q: np.ndarray) -> np.ndarray:
     return q * np.concatenate([[1.0], np.cumprod(flips)])[:, None]
 
 
-def _differences(a: RunData, b: RunData, sel, idx_b) -> dict[str, np.ndarray]:
-    """B - A per channel on the common grid, in trace units (base_quat: angle in deg)."""
+def _present(a: RunData, b: RunData) -> tuple[list[Group], list[NotCompared]]:
+    """The groups to compare, and the optional ones only one run has."""
+    groups, missing = [], []
+    for g in GROUPS:
+        cols = g.columns()
+        lack = {side: tuple(c for c in cols if c not in run.trace) for side, run in (("A", a), ("B", b))}
+        if not g.optional or not (lack["A"] or lack["B"]):
+            groups.append(g)  # a required group's absent column is _column's clear error
+        elif lack["A"] and lack["B"] and len(lack["A"]) == len(lack["B"]) == len(cols):
+            continue  # neither run has it (a run without contact): nothing to say
+        else:
+            missing += [NotCompared(g.name, side, cols_) for side, cols_ in lack.items() if cols_]
+    return groups, missing
+
+
+def _differences(a: RunData, b: RunData, sel, idx_b, groups) -> dict[str, np.ndarray]:
+    """B - A per channel on the common grid, in trace units (``*_quat``: angle in deg)."""
     tg = a.trace["t_s"][sel]
 
     def on_grid(col_b: np.ndarray) -> np.ndarray:
         return col_b[idx_b] if idx_b is not None else np.interp(tg, b.trace["t_s"], col_b)
 
     diffs = {}
-    for g in GROUPS:
+    for g in groups:
         for c in g.channels:
-            if c == "base_quat":
-                qa = np.column_stack([_column(a, f"base_quat_{k}") for k in _WXYZ])[sel]
+            if c.endswith("_quat"):
+                qa = np.column_stack([_column(a, f"{c}_{k}") for k in _WXYZ])[sel]
                 qa = qa / np.linalg.norm(qa, axis=1, keepdims=True)
-                qb = _continuous_quat(np.column_stack([_column(b, f"base_quat_{k}") for k in _WXYZ]))
+                qb = _continuous_quat(np.column_stack([_column(b, f"{c}_{k}") for k in _WXYZ]))
                 qb = np.column_stack([on_grid(qb[:, i]) for i in range(4)])
                 qb /= np.linalg.norm(qb, axis=1, keepdims=True)
                 diffs[c] = quat_angle_deg(qa, qb)  # atan2 form: exactly 0 for equal rows
@@ -258,9 +333,10 @@ def compare_runs(a: RunData, b: RunData, tolerances: dict[str, float] | None = N
     """Differences B - A on A's grid within the overlap, checked against the tolerances."""
     tolerances = tolerances or {}
     sel, idx_b = _common_grid(a, b)
-    diffs = _differences(a, b, sel, idx_b)
+    groups, missing = _present(a, b)
+    diffs = _differences(a, b, sel, idx_b, groups)
     rows = []
-    for g in GROUPS:
+    for g in groups:
         group_tol = tolerances.get(g.name, g.tolerance)
         scaled = [g.scale * diffs[c] for c in g.channels]
         for c, d in zip(g.channels, scaled):
@@ -271,7 +347,7 @@ def compare_runs(a: RunData, b: RunData, tolerances: dict[str, float] | None = N
     tg = a.trace["t_s"][sel]
     return Comparison(str(a.path), str(b.path), a.label, b.label, float(tg[0]), float(tg[-1]), int(len(tg)),
                       "A's samples (exact B rows)" if idx_b is not None else "A's samples (B linearly interpolated)",
-                      tuple(rows))
+                      tuple(rows), tuple(missing))
 
 
 def _num(x: float) -> str:
@@ -297,6 +373,10 @@ def format_table(cmp: Comparison) -> str:
         lines.append(line(cells if cells[0] != previous else ("", *cells[1:])).rstrip())
         previous = cells[0]
     n_fail = len(cmp.failures)
+    for n in cmp.not_compared:
+        run = cmp.run_a if n.missing_in == "A" else cmp.run_b
+        lines.append(f"not compared: {n.group}: {run} ({n.missing_in}) has no "
+                     f"{', '.join(n.columns[:3])}{' ...' if len(n.columns) > 3 else ''}")
     lines += ["", "PASS: every difference within its tolerance" if not n_fail else
               f"FAIL: {n_fail} of {len(cmp.rows)} rows exceed their tolerance: "
               + ", ".join(r.channel if r.channel != NORM else f"{r.group} norm" for r in cmp.failures)]

@@ -24,8 +24,9 @@ from helpers import assert_one_clear_line, cli
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 SHORT = {"duration_s": 1.5}  # covers the hold and the start of the move (it begins at 1 s)
-ALL_CHANNELS = [c for g in GROUPS for c in g.channels]
-N_ROWS = len(ALL_CHANNELS) + sum(len(g.channels) > 1 for g in GROUPS)  # channels + group norms
+CORE = [g for g in GROUPS if not g.optional]  # the paper's groups; the contact ones: tests/test_compare_contact.py
+ALL_CHANNELS = [c for g in CORE for c in g.channels]
+N_ROWS = len(ALL_CHANNELS) + sum(len(g.channels) > 1 for g in CORE)  # channels + group norms
 
 
 @pytest.fixture(scope="module")
