@@ -248,7 +248,7 @@ def test_midpoint_excess_observed_matches_the_derived_formula(spin_sign):
         seen.append((observed, derived))
     seen = np.array(seen)
     assert np.abs(seen[:, 1]).max() > 1e-7  # well above the 1e-13 J rounding of dT at T ~ 100 J
-    assert np.abs(seen[:, 0] - seen[:, 1]).max() < 1e-5 * np.abs(seen[:, 1]).max()
+    assert np.abs(seen[:, 0] - seen[:, 1]).max() < 1e-8 * np.abs(seen[:, 1]).max()  # 7e-10 measured
     if spin_sign < 0:
         assert (seen[:, 1] < -1e-9).any() and (seen[:, 1] > 1e-9).any()
 
@@ -331,3 +331,66 @@ def test_bad_reset_is_one_clear_model_error():
 def test_every_integrator_name_constructs():
     for name in INTEGRATORS:
         VirtualClient(CLIENT, 1e-3, name).step(np.zeros(6))
+
+
+# ------------------------------------------------ fed the orbit truth's sampled contact wrench
+@pytest.fixture(scope="module")
+def push_trace(tmp_path_factory):
+    from facility.run import run_scenario
+    from facility.scenario import load_scenario
+    from facility.trace import read_trace
+    from helpers import SCENARIO_DIR
+
+    out = tmp_path_factory.mktemp("push")
+    scn = load_scenario(SCENARIO_DIR / "contact_push_sim.yaml", {"duration_s": 4.0})  # contact 2.669-3.616 s
+    assert run_scenario(scn, out, handle_sigint=False)["status"] == "ok"
+    return read_trace(out)[0]
+
+
+def _client_wrench_rows(tr) -> np.ndarray:
+    """The wrench on the client about its COM, inertial axes, per row: minus the plate's wrench
+    on the tool (contact_*, tool axes, about the tool frame = ee pose), moved to the client COM."""
+    def cols(p, ax):
+        return np.column_stack([tr[f"{p}_{a}"] for a in ax])
+
+    ee_p, ee_q, c = cols("ee_pos", "xyz"), cols("ee_quat", "wxyz"), cols("client_pos", "xyz")
+    ft = cols("contact", ("fx", "fy", "fz", "tx", "ty", "tz"))
+    out = np.zeros((len(ft), 6))
+    for k in range(len(ft)):
+        R = quat_wxyz_to_rot(ee_q[k])
+        f = -R @ ft[k, :3]
+        out[k] = np.r_[f, -R @ ft[k, 3:] + np.cross(ee_p[k] - c[k], f)]
+    return out
+
+
+def test_fed_the_sampled_contact_wrench_of_contact_push_sim(push_trace):
+    """Row k's contact wrench held over [t_k, t_k+1], as the facility's F/T sample is: the
+    virtual client takes exactly its impulse, and ends within 2.5 % of MuJoCo's client.
+
+    The 1.8 % left is the 1 kHz sampling of a contact lasting a few ms at its impact (the
+    reference's own sampled sum differs from its RK4 impulse by the same: docs/contact.md),
+    not the integrator: explicit Euler ends at the same velocity, with 1.5e-5 J of energy of
+    its own against < 1e-12 J for the midpoint rule.
+    """
+    tr = push_trace
+    W = _client_wrench_rows(tr)
+    v = np.column_stack([tr[f"client_linvel_{a}"] for a in "xyz"])
+    w = np.column_stack([tr[f"client_angvel_{a}"] for a in "xyz"])
+    p0 = np.array([tr[f"client_pos_{a}"][0] for a in "xyz"])
+    q0 = np.array([tr[f"client_quat_{a}"][0] for a in "wxyz"])
+    excess = {}
+    for name in ("midpoint", "euler"):
+        c = VirtualClient(CLIENT, 1e-3, name)
+        c.reset(p0, q0, v[0], w[0])
+        m0 = c.momentum()
+        total = 0.0
+        for k in range(len(W) - 1):
+            c.step(W[k])
+            total += c.last_step.observed_excess_J
+        excess[name] = total
+        if name == "midpoint":
+            np.testing.assert_allclose(c.momentum()[:3] - m0[:3], 1e-3 * W[:-1, :3].sum(axis=0), rtol=0, atol=1e-12)
+        dv = c.linvel_mps - v[-1]
+        assert np.linalg.norm(dv) < 0.025 * np.linalg.norm(v[-1] - v[0]), (name, dv)
+    assert abs(excess["midpoint"]) < 1e-12
+    assert excess["euler"] > 1e-6
