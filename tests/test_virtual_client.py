@@ -394,3 +394,25 @@ def test_fed_the_sampled_contact_wrench_of_contact_push_sim(push_trace):
         assert np.linalg.norm(dv) < 0.025 * np.linalg.norm(v[-1] - v[0]), (name, dv)
     assert abs(excess["midpoint"]) < 1e-12
     assert excess["euler"] > 1e-6
+
+
+@pytest.mark.parametrize("integrator", sorted(INTEGRATORS))
+def test_energy_since_reset_balances_the_kinetic_energy(integrator):
+    """T - T0 = W + derived - removed over a run of random wrenches; a reset clears the sums."""
+    rng = np.random.default_rng(2)
+    c = VirtualClient(CLIENT, 1e-2, integrator)
+    c.reset(np.zeros(3), Q0, [0.01, 0.0, 0.0], [0.8, -0.5, 0.3])
+    T0 = c.kinetic_energy_J()
+    work = derived = removed = 0.0
+    for _ in range(500):
+        c.step(rng.normal(0.0, 30.0, 6))
+        s = c.last_step
+        work += s.work_force_J + s.work_torque_J
+        derived += s.derived_excess_J
+        removed += s.removed_J
+    tot = c.energy_since_reset
+    assert (tot.port_work_J, tot.derived_excess_J, tot.removed_J) == pytest.approx((work, derived, removed), rel=1e-12)
+    assert c.kinetic_energy_J() - T0 == pytest.approx(work + derived - removed, rel=1e-9, abs=1e-12)
+    assert (tot.removed_J > 0) == (integrator == "passive")
+    c.reset(np.zeros(3), Q0, np.zeros(3), np.zeros(3))
+    assert c.energy_since_reset == (0.0, 0.0, 0.0)

@@ -58,7 +58,8 @@ it scales L (and w) by sqrt(1 - e/T_rot), which removes exactly e from the kinet
 so the step's excess is min(e, 0) <= 0 (up to rounding); L then takes the impulse minus a
 relative O(h^3 |w|^2) amount, only on steps where the torque speeds the spin up. This is
 the T-RO paper's energy-based velocity correction applied to the one term the integrator
-still generates. ``last_step`` reports W, dT, the derived excess and what was removed.
+still generates. ``last_step`` reports W, dT, the derived excess and what was removed;
+``energy_since_reset`` their sums (for a run's energy budget: the integrator's share).
 
 Cost: one compiled call per step (facility/client/virtual_kernels.py), no allocation.
 """
@@ -74,7 +75,7 @@ from facility.client.virtual_kernels import (EULER, MIDPOINT, PASSIVE, STATE_SIZ
                                              set_state_into, step_into, wrench_to_com_into)
 from facility.errors import ModelError
 
-__all__ = ["VirtualClient", "INTEGRATORS", "StepEnergy", "wrench_to_com_into", "step_energy_excess_J"]
+__all__ = ["VirtualClient", "INTEGRATORS", "StepEnergy", "EnergyTotals", "wrench_to_com_into", "step_energy_excess_J"]
 
 INTEGRATORS = {"midpoint": MIDPOINT, "passive": PASSIVE, "euler": EULER}
 
@@ -96,6 +97,17 @@ class StepEnergy(NamedTuple):
     def observed_excess_J(self) -> float:
         """dT - W of the step, as the states say (before any correction is subtracted: after it)."""
         return (self.dT_translation_J + self.dT_rotation_J) - (self.work_force_J + self.work_torque_J)
+
+
+class EnergyTotals(NamedTuple):
+    """Sums over the steps since ``reset`` [J]: the port work W of the held wrenches, the
+    derived excess (the energy the integrator generated beyond W, before any correction) and
+    the energy the passive correction removed. The kinetic energy since reset is
+    W + derived - removed (to rounding)."""
+
+    port_work_J: float
+    derived_excess_J: float
+    removed_J: float
 
 
 def _vec(name: str, value, n: int) -> np.ndarray:
@@ -169,6 +181,11 @@ class VirtualClient:
         """The energy figures of the last ``step`` (zeros after ``reset``)."""
         e = self._x[25:32]
         return StepEnergy(*(float(v) for v in e[:6]), int(e[6]))
+
+    @property
+    def energy_since_reset(self) -> EnergyTotals:
+        """Port work, derived excess and removed energy summed over the steps since ``reset`` [J]."""
+        return EnergyTotals(float(self._x[32]), float(self._x[33]), float(self._x[34]))
 
 
 def step_energy_excess_J(integrator: str, wrench_com_i, theta_i, *, dt_s: float = 0.0, mass_kg: float = 1.0,

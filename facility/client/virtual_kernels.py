@@ -19,6 +19,9 @@ slice  size  content (inertial frame and axes unless said)
 29     1     last step: derived energy excess (the closed form of the integrator) [J]
 30     1     last step: energy the passive correction removed [J] (>= 0)
 31     1     last step: fixed-point iterations of the implicit midpoint
+32     1     since reset: port work, sum of 25 + 26 [J]
+33     1     since reset: derived excess, sum of 29 [J] (what the passive correction would remove, and more)
+34     1     since reset: energy the passive correction removed, sum of 30 [J]
 ====== ===== ==============================================================
 
 ``p`` (float64, 7): mass [kg], principal inertia (3) [kg m^2], its inverse (3).
@@ -34,7 +37,7 @@ from numba import njit
 __all__ = ["STATE_SIZE", "MIDPOINT", "PASSIVE", "EULER", "step_into", "wrench_to_com_into",
            "quat_to_rot_into", "set_state_into", "rotational_excess_J"]
 
-STATE_SIZE = 32
+STATE_SIZE = 35
 MIDPOINT, PASSIVE, EULER = 0, 1, 2
 _MAX_ITER = 60
 
@@ -242,6 +245,9 @@ def step_into(x, p, w, mode, h):
     x[29] = excess
     x[30] = removed
     x[31] = iters
+    x[32] += work_lin + work_rot
+    x[33] += excess
+    x[34] += removed
 
 
 @njit(cache=True)
