@@ -95,7 +95,8 @@ class StepEnergy(NamedTuple):
 
     @property
     def observed_excess_J(self) -> float:
-        """dT - W of the step, as the states say (before any correction is subtracted: after it)."""
+        """dT - W of the step, as the states before and after it say (after the passive
+        correction, if any: derived_excess_J - removed_J, to rounding)."""
         return (self.dT_translation_J + self.dT_rotation_J) - (self.work_force_J + self.work_torque_J)
 
 
