@@ -416,3 +416,62 @@ def test_energy_since_reset_balances_the_kinetic_energy(integrator):
     assert (tot.removed_J > 0) == (integrator == "passive")
     c.reset(np.zeros(3), Q0, np.zeros(3), np.zeros(3))
     assert c.energy_since_reset == (0.0, 0.0, 0.0)
+
+
+_NRT_PROBE = r"""
+import numpy as np
+from numba import njit
+from numba.core.runtime import rtsys
+from facility.client.model import ClientParams
+from facility.client.virtual import VirtualClient, wrench_to_com_into
+
+@njit
+def floor3(a, b, c, mode, h):
+    return None
+
+@njit
+def floor4(a, b, c, d):
+    return None
+
+def count(fn, n=500):
+    fn()
+    a0 = rtsys.get_allocation_stats().alloc
+    for _ in range(n):
+        fn()
+    return (rtsys.get_allocation_stats().alloc - a0) / n
+
+out = {}
+for name in ("midpoint", "passive", "euler"):
+    c = VirtualClient(ClientParams(), 1e-3, name)
+    c.reset(np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.array([0.1, 0.2, 0.3]))
+    w = np.array([1.0, -2.0, 3.0, 0.5, -0.5, 0.2])
+    out[name] = count(lambda: c.step(w))
+w, R, r, o = np.ones(6), np.eye(3), np.ones(3), np.zeros(6)
+out["wrench_to_com_into"] = count(lambda: wrench_to_com_into(w, R, r, o))
+x, p = np.zeros(35), np.ones(7)
+out["floor3"] = count(lambda: floor3(x, p, w, 0, 1e-3))
+out["floor4"] = count(lambda: floor4(w, R, r, o))
+print(out)
+"""
+
+
+def test_the_step_and_the_wrench_map_allocate_nothing_inside():
+    """numba's runtime counts its allocations (NUMBA_NRT_STATS=1): a call from Python wraps each
+    array argument once (the floor: a compiled call with the same arguments that does nothing);
+    the kernels must not add a single allocation to that."""
+    import ast
+    import os
+    import subprocess
+    import sys
+
+    from helpers import REPO
+
+    env = {**os.environ, "NUMBA_NRT_STATS": "1"}
+    proc = subprocess.run([sys.executable, "-c", _NRT_PROBE], cwd=REPO, env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    counts = ast.literal_eval(proc.stdout.strip().splitlines()[-1])
+    assert counts["floor3"] == 3 and counts["floor4"] == 4  # the probe sees the argument wrapping
+    for name in ("midpoint", "passive", "euler"):
+        assert counts[name] == counts["floor3"], counts
+    assert counts["wrench_to_com_into"] == counts["floor4"], counts
