@@ -39,6 +39,10 @@ def _dispatchers(scn) -> list:
                else ck.feedback_linearization_law)
     if scn.plant == "facility":
         out += [fk.servo_into, fk.solve6, fk.momentum_form_advance]
+    if _wrench_feedback(scn):
+        from facility.base_integrator.wrench import wrench_impulse_into
+
+        out.append(wrench_impulse_into)
     if scn.arm.friction.model == "stribeck":
         from facility.friction import _friction_into
 
@@ -48,6 +52,11 @@ def _dispatchers(scn) -> list:
 
         out += [vk.step_into, vk.set_state_into, vk.wrench_to_com_into]
     return out
+
+
+def _wrench_feedback(scn) -> bool:
+    """The facility's virtual base integrates the wrist F/T wrench (eq. 1 with F_e) each cycle."""
+    return scn.plant == "facility" and bool(getattr(scn, "wrench_feedback", False))
 
 
 def _virtual_client(scn) -> bool:
@@ -82,6 +91,12 @@ def _compile(scn) -> None:
     warn = np.zeros(4, dtype=np.int32)[::2]
     check_row(np.zeros(3), np.zeros(3), np.ones(3), np.zeros((0, 4), dtype=np.int64), np.zeros(0), np.zeros(0),
               warn, np.ones(len(warn), dtype=np.bool_), np.zeros(4))
+    if _wrench_feedback(scn):  # the virtual base's wrench term (facility.base_integrator.wrench)
+        from facility.base_integrator.wrench import wrench_impulse_into
+
+        z3 = np.zeros(3)
+        wrench_impulse_into(np.zeros(6), z3, z3, np.array([1.0, 0.0, 0.0, 0.0]), 0.001, np.zeros(6), np.zeros(6),
+                            False, np.zeros(6), np.zeros(3), 1.0)
     if scn.faults:
         from facility.faults.kernels import warm_up as warm_up_faults
 

@@ -116,3 +116,16 @@ def test_a_facility_client_warms_up_the_virtual_client_and_nothing_else_does():
     vk.wrench_to_com_into(np.ones(6), np.eye(3), np.ones(3), w)
     c.step(w)
     assert {d: len(d.signatures) for d in before} == before  # the loop's calls compile nothing new
+
+
+def test_the_virtual_base_wrench_term_is_compiled_before_the_clock():
+    """hil_jt_tool_push (wrench_feedback on): the base integrator's wrench kernel is warmed up
+    with the loop's argument types (the F/T sensor's kernels are the facility side's)."""
+    probe = _PROBE.replace('{"duration_s": 0.06}', '{"duration_s": 0.06, "faults": []}')  # its push acts at 11 s
+    proc = subprocess.run([sys.executable, "-c", probe, str(SCENARIO_DIR / "hil_jt_tool_push.yaml")], cwd=REPO,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    sigs = json.loads(proc.stdout.strip().splitlines()[-1])
+    name = "facility.base_integrator.wrench.wrench_impulse_into"
+    assert sigs["before"].get(name) and sigs["after"][name] == sigs["before"][name]
+    assert "wrench_impulse_into" not in str(warmup._dispatchers(load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml")))
