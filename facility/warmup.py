@@ -54,14 +54,14 @@ def _dispatchers(scn) -> list:
     return out
 
 
-def _wrench_feedback(scn) -> bool:
-    """The facility's virtual base integrates the wrist F/T wrench (eq. 1 with F_e) each cycle."""
-    return scn.plant == "facility" and bool(getattr(scn, "wrench_feedback", False))
-
-
 def _virtual_client(scn) -> bool:
     """The facility renders a client: its virtual rigid body (facility/client/virtual.py) runs each cycle."""
     return scn.plant == "facility" and getattr(scn, "client", None) is not None
+
+
+def _wrench_feedback(scn) -> bool:
+    """The facility's virtual base integrates the wrist F/T wrench (eq. 1 with F_e) each cycle."""
+    return scn.plant == "facility" and bool(getattr(scn, "wrench_feedback", False))
 
 
 def _cache_missing(dispatchers) -> bool:
