@@ -15,15 +15,16 @@ and ``R`` client body -> inertial, body axes = the principal axes of ``ClientPar
 Integrators (``integrator=``), with h = dt_s and the wrench [F; tau] held over the step:
 
 ``"midpoint"`` (default). Translation: the exact solution for a held force,
-    x+ = x + h v + h^2 F / 2m,  v+ = v + h F / m  (no truncation error: exact for any
-    piecewise-constant wrench, order infinite in that sense, second order in h for a
-    wrench that varies smoothly and is sampled).
+    x+ = x + h v + h^2 F / 2m,  v+ = v + h F / m  (no truncation error: exact for the held
+    wrench it is given; how well a held sample stands for a force that varies within the
+    step is the sampling's error, not the integrator's).
     Rotation: the inertial angular momentum takes the impulse exactly, L+ = L + h tau;
     the attitude by the implicit midpoint rule on Euler's equations in body axes
     (Pi = I w_b, Pi' = Pi x w_b + tau_b, the gyroscopic term included) with the Cayley map
     as the Lie-group update, R+ = R cay(h w_m), w_m = I^-1 (Pi + Pi+) / 2, Pi+ = R+^T L+;
-    solved by fixed point on w_m (contraction ~ h|w| I_max/I_min: 2-4 iterations at the
-    client's rates). Quaternion update q+ = q (x) [1, h w_m / 2] / sqrt(1 + h^2|w_m|^2/4):
+    solved by fixed point on w_m to rounding (contraction factor ~ h|w| I_max / 2 I_min:
+    4 iterations at 3 deg/s, 7 at the schema's 10 rad/s; capped at 60, the count is in
+    ``last_step``). Quaternion update q+ = q (x) [1, h w_m / 2] / sqrt(1 + h^2|w_m|^2/4):
     a rotation, so the quaternion stays unit (renormalized against rounding only).
     Second order, symmetric (time-reversible). Torque-free it conserves L (hence |L|)
     and the kinetic energy exactly (both are quadratic invariants, which the implicit
