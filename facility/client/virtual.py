@@ -45,7 +45,8 @@ the kinetic energy T = m|v|^2/2 + L . w / 2:
   excess exactly 0;
 * rotation, midpoint: with Pi+ - Pi = h(Pi_m x w_m + tau_b) the exact identity
   dT = (Pi+ - Pi) . w_m holds (T is quadratic in Pi), the gyroscopic term does no work,
-  and the torque the scheme applies in body axes is tau_b = (1 - h^/2 w_m) R^T tau (this is
+  and the torque the scheme applies in body axes is tau_b = (1 - (h/2) [w_m]x) R^T tau
+  ([.]x the cross-product matrix; this is
   what makes L+ = L + h tau exact), so dT = h tau . (R w_m) = tau . u with u the Cayley
   vector of the rendered rotation; its rotation vector is theta = 2 atan(|u|/2) u/|u|, so
   the excess is (tau . theta_hat)(2 tan(|theta|/2) - |theta|) ~ (tau . theta_hat)|theta|^3/12:
@@ -57,7 +58,7 @@ the kinetic energy T = m|v|^2/2 + L . w / 2:
 ``"passive"`` pays the rotational excess back when it is positive: after the midpoint step
 it scales L (and w) by sqrt(1 - e/T_rot), which removes exactly e from the kinetic energy,
 so the step's excess is min(e, 0) <= 0 (up to rounding); L then takes the impulse minus a
-relative O(h^3 |w|^2) amount, only on steps where the torque speeds the spin up. This is
+relative e / 2T_rot (third order in h), only on steps where the torque speeds the spin up. This is
 the T-RO paper's energy-based velocity correction applied to the one term the integrator
 still generates. ``last_step`` reports W, dT, the derived excess and what was removed;
 ``energy_since_reset`` their sums (for a run's energy budget: the integrator's share).
