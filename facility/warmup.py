@@ -60,16 +60,10 @@ def _dispatchers(scn) -> list:
 
 
 def _contact_kernels(scn) -> list:
-    """(dispatcher, warm-up call) of issue 12's kernels this scenario runs: the wrench term of
-    the virtual base (wrench feedback), the target-relative reference, the facility's
-    handle pose of the virtual client."""
+    """(dispatcher, warm-up call) of issue 12's kernels this scenario runs: the target-relative
+    reference, the facility's client side (the handle pose, the flange wrench's mapping)."""
     out = []
-    z3, z6, q1 = np.zeros(3), np.zeros(6), np.array([1.0, 0.0, 0.0, 0.0])
-    if scn.plant == "facility" and scn.wrench_feedback:
-        from facility.base_integrator.wrench import wrench_impulse_into
-
-        out.append((wrench_impulse_into, lambda: wrench_impulse_into(z6, z3, z3.copy(), q1, 0.001, z6.copy(),
-                                                                    z6.copy(), False, z6.copy(), z3.copy(), 1.0)))
+    z3, z6 = np.zeros(3), np.zeros(6)
     if scn.trajectory.relative_to is not None:
         from controllers.relative_trajectory import compose_into
 
