@@ -213,9 +213,15 @@ class FTSensor:
                      self._ref, self._spos, self._smat, R_a_world if want else self._eye, want, self.compensated,
                      self.truth, out_a if want else self._scratch)
         self.in_contact = 0.0
-        if self.probe_geom >= 0 and d.ncon:
-            g1, g2 = d.contact.geom1[:d.ncon], d.contact.geom2[:d.ncon]
-            self.in_contact = float(np.any((g1 == self.probe_geom) | (g2 == self.probe_geom)))
+        n = d.ncon
+        if self.probe_geom >= 0 and n:
+            # A loop over the few contacts: numpy's vector test on MuJoCo's contact arrays
+            # costs ~20 us a cycle, this ~3 us.
+            g, pg = d.contact.geom, self.probe_geom
+            for i in range(n):
+                if g[i, 0] == pg or g[i, 1] == pg:
+                    self.in_contact = 1.0
+                    break
 
     def record(self, out: np.ndarray) -> None:
         """The 19 trace values (FT_CHANNELS order)."""
