@@ -27,7 +27,7 @@ import pinocchio as pin
 
 from controllers.kernels import cross_into
 from facility.client.capture import Gripper
-from facility.client.model import CLIENT_BODY, HANDLE_SITE
+from facility.client.model import CLIENT_BODY
 from facility.client_robot.mockup import (CLIENT_FT_FORCE, CLIENT_FT_SITE, CLIENT_FT_TORQUE, CLIENT_KUKA_PREFIX,
                                           GRASP_SITE, mockup_inertia)
 from facility.errors import SafetyStop

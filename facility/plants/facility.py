@@ -2,22 +2,29 @@
 
 Per 1 ms cycle (the loop calls the stages in this order):
     sense      LWR link/motor encoders, joint torque sensors, KUKA encoders; with
-               arm.tool the wrist F/T sensor, compensated for the tool (facility.tool).
+               arm.tool the wrist F/T sensor, compensated for the tool (facility.tool);
+               with a client the client KUKA and its flange F/T sensor, compensated for
+               the mockup (facility.client_robot).
     base_state the virtual satellite base, integrated from the measured q, qd
                (facility.base_integrator) and, with the wrist F/T sensor and
                wrench feedback, the measured tool wrench (eq. 1 with F_e); the
-               controller sees it with q, qd.
+               controller sees it with q, qd; with a client the virtual client
+               (facility.client.virtual) from the flange wrench, and the gripper.
     actuate    controller torque + ground gravity compensation g(q, R_lab_base)
                -> LWR joint torque loop (flexible) -> motor torques.
     command    every KUKA period: virtual base pose -> flange pose in the lab ->
                KUKA IK -> command interface (period, delay, interpolation);
-               every cycle: the KUKA joint servo tracks the delivered command.
+               every cycle: the KUKA joint servo tracks the delivered command; with a
+               client the same for the client KUKA from the virtual client (both KUKAs
+               are facility.kuka_ik.rig.KukaRig instances).
     step       mj_step of the lab.
 
 Inertial-to-lab mapping (documented in docs/architecture.md): at t = 0 the LWR base
 of the virtual servicer (satellite pose x mount) is mapped onto the LWR base in the lab
 with the KUKA at home, so T_lab_inertial = T_lab_lwrbase(0) T_inertial_lwrbase(0)^-1;
-from then on the KUKA must place the LWR base at T_lab_inertial T_inertial_lwrbase(t).
+from then on the KUKA must place the LWR base at T_lab_inertial T_inertial_lwrbase(t),
+and, with a client, the client KUKA the mockup at T_lab_inertial T_inertial_client(t)
+(one map for both: their relative pose in the lab is the orbit's; docs/contact.md).
 """
 
 from __future__ import annotations
