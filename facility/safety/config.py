@@ -8,18 +8,47 @@ override. The tracking and emulation bounds are the scenario's own (defaults bel
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from facility.validation import Strict, finite_numbers
 
-__all__ = ["SafetyCfg", "PLAUSIBILITY_FRACTION"]
+__all__ = ["SafetyCfg", "PLAUSIBILITY_FRACTION", "FTRating", "FT_WRIST_RATING", "FT_CLIENT_RATING"]
 
 # Torque-sensor plausibility bound, as a fraction of each joint's torque limit: an
 # engineering value, well above sensor noise (~0.1-0.3 Nm) and well below what a dead or
 # stuck channel under load shows. It is the default and the largest allowed.
 PLAUSIBILITY_FRACTION = 0.1
+
+
+@dataclass(frozen=True)
+class FTRating:
+    """A 6-axis F/T sensor's rated (calibrated sensing) range, the overload rules' default.
+
+    Attributes:
+        sensor: the sensor class and calibration the default is taken from.
+        force_N: rated lateral force Fx = Fy [N]: the smallest force range, so a force of
+            this norm is inside the range whatever its direction (Fz's range is larger).
+        torque_Nm: rated torque Tx = Ty [Nm] (Tz's is the same or larger).
+    """
+
+    sensor: str
+    force_N: float
+    torque_Nm: float
+
+
+# ATI Industrial Automation's F/T catalogue (sensing ranges per calibration; values from
+# the catalogue as we know it, not re-read from a datasheet in this repository):
+# Mini45, calibration SI-580-20: Fx, Fy 580 N, Fz 1160 N, Tx, Ty, Tz 20 Nm. A wrist
+# sensor of the LWR's class (7 kg payload, 38 Nm wrist joints); 20 Nm is about what the
+# LWR's last two joints can resist over the sensor's short lever.
+FT_WRIST_RATING = FTRating("ATI Mini45 SI-580-20", 580.0, 20.0)
+# Omega160, calibration SI-2500-400: Fx, Fy 2500 N, Fz 6250 N, Tx, Ty, Tz 400 Nm: a
+# flange sensor of an industrial robot's class, carrying a client mockup of up to some
+# 100 kg (its gravity wrench must stay inside the range: ~1 kN, ~400 Nm at 0.4 m).
+FT_CLIENT_RATING = FTRating("ATI Omega160 SI-2500-400", 2500.0, 400.0)
 
 
 def _tighter(values, model_values: np.ndarray, unit_scale: float, unit: str, n: int):
@@ -50,6 +79,11 @@ class SafetyCfg(Strict):
     max_tracking_error_deg: float = Field(45.0, gt=0, le=180, allow_inf_nan=False, description="tool orientation error that stops the run [deg]")
     max_emulation_error_m: float = Field(0.005, gt=0, le=0.005, allow_inf_nan=False, description="facility: distance between the virtual base and where the KUKA put it that stops the run [m]; default (and largest) 5 mm, 5x the paper's emulation aim")
     max_emulation_error_deg: float = Field(0.5, gt=0, le=0.5, allow_inf_nan=False, description="facility: the same for orientation [deg]; default (and largest) 0.5 deg")
+    ft_wrist_max_force_N: float = Field(FT_WRIST_RATING.force_N, gt=0, le=FT_WRIST_RATING.force_N, allow_inf_nan=False, description=f"wrist F/T sensor overload: largest |force| of the raw reading ft_wrist_f* [N]; default (and largest) the rated {FT_WRIST_RATING.force_N:g} N of an {FT_WRIST_RATING.sensor}")
+    ft_wrist_max_torque_Nm: float = Field(FT_WRIST_RATING.torque_Nm, gt=0, le=FT_WRIST_RATING.torque_Nm, allow_inf_nan=False, description=f"wrist F/T sensor overload: largest |torque| of ft_wrist_t* [Nm]; default (and largest) the rated {FT_WRIST_RATING.torque_Nm:g} Nm")
+    ft_client_max_force_N: float = Field(FT_CLIENT_RATING.force_N, gt=0, le=FT_CLIENT_RATING.force_N, allow_inf_nan=False, description=f"client-flange F/T sensor overload: largest |force| of ft_client_f* [N]; default (and largest) the rated {FT_CLIENT_RATING.force_N:g} N of an {FT_CLIENT_RATING.sensor}")
+    ft_client_max_torque_Nm: float = Field(FT_CLIENT_RATING.torque_Nm, gt=0, le=FT_CLIENT_RATING.torque_Nm, allow_inf_nan=False, description=f"client-flange F/T sensor overload: largest |torque| of ft_client_t* [Nm]; default (and largest) the rated {FT_CLIENT_RATING.torque_Nm:g} Nm")
+    max_contact_force_N: float | None = Field(None, gt=0, allow_inf_nan=False, description="largest |contact force| on the tool [N]: on the facility the wrist sensor's compensated reading ft_comp_f*, on the reference the truth contact_f*; null: no bound (the sensors' overload rules still hold)")
     stop_ramp_s: float = Field(0.1, ge=0, le=2, allow_inf_nan=False, description="controlled stop: time over which the controller's torque is ramped to zero [s]")
 
     @field_validator("lwr_speed_limit_deg_s", mode="before")

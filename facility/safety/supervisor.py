@@ -20,6 +20,12 @@ Rules (names appear in summary.json's ``safety_stop.rule``; docs/reliability.md)
                                virtual base is (the base motion is beyond what it can emulate)
     tracking_position/_orientation   tool error beyond the scenario's bound
     mujoco_warning             the simulator raised a warning (data.warning)
+    ft_wrist_overload_force/_torque    |force| or |torque| of the wrist F/T sensor's raw
+                               reading (ft_wrist_*) beyond its rated range (safety.ft_wrist_*)
+    ft_client_overload_force/_torque   the same for the client robot's flange sensor (ft_client_*)
+    contact_force              |contact force| on the tool beyond safety.max_contact_force_N:
+                               the wrist sensor's compensated reading (ft_comp_f*) where
+                               there is one, else the truth (contact_f*, the reference plant)
 The KUKA command path adds kuka_ik_unreachable, kuka_joint_position_command,
 kuka_joint_velocity_command and kuka_command_timeout (raised as SafetyStop there).
 """
@@ -40,7 +46,7 @@ from facility.safety.limits import model_limits
 __all__ = ["Supervisor", "Violation", "UNRAMPABLE_WARNINGS"]
 
 # Derived checks: kind codes of the compiled pass.
-_DIST3, _QUAT_ANGLE, _PLAUSIBLE = 0, 1, 2
+_DIST3, _QUAT_ANGLE, _PLAUSIBLE, _NORM3 = 0, 1, 2, 3
 # Warnings after which MuJoCo has reset the state: no controlled stop is possible.
 UNRAMPABLE_WARNINGS = RESET_WARNINGS
 
@@ -88,6 +94,8 @@ def check_row(row, lo, hi, groups, limits, gains, warn, warn_mask, info):
             vy = wa * yb - wb * ya - (za * xb - xa * zb)
             vz = wa * zb - wb * za - (xa * yb - ya * xb)
             v = 2.0 * math.atan2(math.sqrt(vx * vx + vy * vy + vz * vz), abs(w))
+        elif kind == 3:  # |row[a:a+3]|, an F/T sensor's force or torque
+            v = math.sqrt(row[a] * row[a] + row[a + 1] * row[a + 1] + row[a + 2] * row[a + 2])
         else:  # torque sensor vs spring deflection: a = q, b = theta, c = tau_sensor
             v = abs(row[c] - gains[g] * (row[b] - row[a]))
         if v > limits[g]:
@@ -168,11 +176,11 @@ class Supervisor:
         self._bound(col, "tau_sensor", -torque, torque)
         groups, glimits, ggains, self._group_info = [], [], [], []
 
-        def group(kind, a, b, c, limit, gain, rule, channel):
+        def group(kind, a, b, c, limit, gain, rule, channel, unit=None):
             groups.append((kind, a, b, c))
             glimits.append(limit)
             ggains.append(gain)
-            self._group_info.append((rule, channel))
+            self._group_info.append((rule, channel, unit))
 
         group(_DIST3, col["ee_pos_x"], col["ref_pos_x"], 0, cfg.max_tracking_error_m, 0.0,
               "tracking_position", "ee_pos")
@@ -198,6 +206,7 @@ class Supervisor:
                   "emulation_position", "lab_base_pos")
             group(_QUAT_ANGLE, col["base_quat_w"], col["lab_base_quat_w"], 0,
                   math.radians(cfg.max_emulation_error_deg), 0.0, "emulation_orientation", "lab_base_quat")
+        self._ft_groups(col, group)
         self.groups = np.array(groups, dtype=np.int64).reshape(-1, 4)
         self.group_limits = np.array(glimits, float)
         self.group_gains = np.array(ggains, float)
@@ -205,6 +214,23 @@ class Supervisor:
         self.warn = data.warning.number if data is not None else np.zeros(0, dtype=np.int32)  # a live view
         self.warn_mask = np.ones(len(self.warn), dtype=np.bool_)  # every warning of mujoco 4 is physics
         self.info = np.zeros(4)  # value, limit; plausibility: reading, expectation
+
+    def _ft_groups(self, col: dict, group) -> None:
+        """The F/T overload and contact-force rules, for the sensors the trace has (none: no cost)."""
+        cfg = self.cfg
+        for sensor, force, torque in (("ft_wrist", cfg.ft_wrist_max_force_N, cfg.ft_wrist_max_torque_Nm),
+                                      ("ft_client", cfg.ft_client_max_force_N, cfg.ft_client_max_torque_Nm)):
+            if f"{sensor}_fx" in col:
+                group(_NORM3, col[f"{sensor}_fx"], 0, 0, force, 0.0, f"{sensor}_overload_force", f"{sensor}_f", "N")
+                group(_NORM3, col[f"{sensor}_tx"], 0, 0, torque, 0.0, f"{sensor}_overload_torque", f"{sensor}_t", "Nm")
+                self.limits[f"{sensor}_max_force_N"] = force
+                self.limits[f"{sensor}_max_torque_Nm"] = torque
+        if cfg.max_contact_force_N is not None:
+            source = "ft_comp" if "ft_comp_fx" in col else "contact"
+            if f"{source}_fx" in col:  # no tool, no contact: nothing to bound
+                group(_NORM3, col[f"{source}_fx"], 0, 0, cfg.max_contact_force_N, 0.0, "contact_force",
+                      f"{source}_f", "N")
+                self.limits["max_contact_force_N"] = cfg.max_contact_force_N
 
     def _bound(self, col: dict, prefix: str, lo, hi, n: int = 7, names=None) -> None:
         keys = [f"{prefix}_{a}" for a in names] if names else [f"{prefix}_{i}" for i in range(1, n + 1)]
@@ -231,13 +257,17 @@ class Supervisor:
             return Violation(rule, name, value, limit, t_s,
                              f"{rule}: {name} = {value:.6g} {unit} beyond the limit {limit:.6g} {unit} at t={t_s:.3f} s")
         if code < n + ng:
-            rule, channel = self._group_info[code - n]
+            rule, channel, unit = self._group_info[code - n]
             if rule == "torque_sensor_plausibility":
                 read, expected = float(self.info[2]), float(self.info[3])
                 return Violation(rule, channel, value, limit, t_s,
                                  f"{rule}: {channel} read {read:.4g} Nm, the joint spring K_m (theta - q) "
                                  f"says {expected:.4g} Nm: they differ by {value:.4g} Nm, beyond the bound "
                                  f"{limit:.4g} Nm at t={t_s:.3f} s")
+            if unit is not None:  # a norm: an F/T sensor's force or torque
+                return Violation(rule, channel, value, limit, t_s,
+                                 f"{rule}: |{channel}| = {value:.6g} {unit} beyond the limit {limit:.6g} {unit} "
+                                 f"at t={t_s:.3f} s")
             unit = "rad" if "orientation" in rule else ("Nm" if "torque" in rule else "m")
             return Violation(rule, channel, value, limit, t_s,
                              f"{rule}: {channel} {value:.6g} {unit} beyond the bound {limit:.6g} {unit} at t={t_s:.3f} s")
