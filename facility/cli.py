@@ -57,6 +57,27 @@ def _fmt(x, unit="", scale=1.0, digits=3):
     return f"{x * scale:.{digits}g}{unit}"
 
 
+def _momentum_rows(s: dict, mom: dict) -> list[tuple[str, str]]:
+    """The momentum lines of the table: "drift" only where the momentum should be constant.
+
+    With a client, the servicer's momentum changes by contact and capture by design: the
+    conserved quantity is servicer + client (``momentum.total``), shown as the drift, and
+    the servicer's own change beside it. A tool wrench (the ``ee_wrench`` fault) changes
+    the momentum by its impulse: the line says so instead of calling it drift.
+    """
+    def pair(m):
+        return f"{_fmt(m.get('max_linear_drift_Ns'), ' Ns')}  {_fmt(m.get('max_angular_drift_Nms'), ' Nms')}"
+
+    pushed = "ee_wrench" in ((s.get("faults") or {}).get("injected") or [])
+    total = mom.get("total")
+    if total is not None:
+        label = "momentum change (servicer + client, external wrench)" if pushed else "momentum drift (servicer + client)"
+        return [(label, pair(total)), ("servicer momentum change (contact)", pair(mom))]
+    if pushed:
+        return [("momentum change (external wrench)", pair(mom))]
+    return [("momentum drift", pair(mom))]
+
+
 def print_summary(s: dict, out=None) -> None:
     out = out or sys.stdout  # looked up now: a caller may have redirected it
     stop = s.get("safety_stop")
@@ -75,7 +96,7 @@ def print_summary(s: dict, out=None) -> None:
         ("max tracking error (move)", f"{_fmt(tr['max_position_error_m'], ' mm', 1e3)}  {_fmt(tr['max_orientation_error_deg'], ' deg')}"),
         ("max error (steady hold)", f"{_fmt(tr['steady_position_error_m'], ' mm', 1e3)}  {_fmt(tr['steady_orientation_error_deg'], ' deg')}"),
         ("base motion", f"{_fmt(base['max_displacement_m'], ' mm', 1e3)}  {_fmt(base['max_rotation_deg'], ' deg')}"),
-        ("momentum drift", f"{_fmt(mom.get('max_linear_drift_Ns'), ' Ns')}  {_fmt(mom.get('max_angular_drift_Nms'), ' Nms')}"),
+        *_momentum_rows(s, mom),
         ("cycle p50 / p99", f"{_fmt(tm['cycle_us_p50'], ' us')} / {_fmt(tm['cycle_us_p99'], ' us')}   (x{_fmt(tm['real_time_factor'])} real time)"),
     ]
     clock = s.get("clock") or {}

@@ -313,3 +313,40 @@ def test_paced_final_table_shows_the_clock_figures_and_the_progress_line_agrees(
     assert (f"{_fmt(clock['lateness_us_p50'], ' us')} / {_fmt(clock['lateness_us_p99'], ' us')} / "
             f"{_fmt(clock['lateness_us_max'], ' us')}") in table
     assert f"(x{_fmt(summary['timing']['real_time_factor'])} real time)" in table
+
+
+def _table(path, overrides):
+    import io
+
+    from facility.cli import print_summary
+    from facility.run import run_scenario
+    from facility.scenario import load_scenario
+
+    summary = run_scenario(load_scenario(path, overrides), None, handle_sigint=False)
+    out = io.StringIO()
+    print_summary(summary, out)
+    return summary, out.getvalue()
+
+
+def test_final_table_says_drift_only_where_momentum_is_conserved():
+    """Free motion: drift. A pushed tool: changed by the wrench. A client: the drift of
+    servicer + client (momentum.total), the servicer's own change beside it."""
+    from facility.cli import _fmt
+
+    def figures(m):
+        return f"{_fmt(m['max_linear_drift_Ns'], ' Ns')}  {_fmt(m['max_angular_drift_Nms'], ' Nms')}"
+
+    summary, table = _table(SCENARIO_DIR / "paper_sim_jt.yaml", {"duration_s": 0.3})
+    assert re.search(rf"^  momentum drift +{re.escape(figures(summary['momentum']))}$", table, re.M), table
+    push = [{"type": "ee_wrench", "t_s": 0.1, "duration_s": 0.1, "force_N": [5.0, 0.0, 0.0]}]
+    summary, table = _table(SCENARIO_DIR / "hil_jt_tool_push.yaml", {"plant": "reference", "duration_s": 0.3,
+                                                                     "faults": push})
+    assert "drift" not in table, table
+    assert re.search(rf"^  momentum change \(external wrench\) +{re.escape(figures(summary['momentum']))}$", table, re.M)
+    assert summary["momentum"]["max_linear_drift_Ns"] == pytest.approx(0.5, rel=0.01)  # F dt = 5 N x 0.1 s
+    summary, table = _table(SCENARIO_DIR / "contact_push_sim.yaml", {"duration_s": 4.0})
+    mom = summary["momentum"]
+    assert summary["contact"]["first_contact_t_s"] is not None  # the probe touched the plate
+    assert re.search(rf"^  momentum drift \(servicer \+ client\) +{re.escape(figures(mom['total']))}$", table, re.M), table
+    assert re.search(rf"^  servicer momentum change \(contact\) +{re.escape(figures(mom))}$", table, re.M), table
+    assert mom["total"]["max_linear_drift_Ns"] < 1e-3 * mom["max_linear_drift_Ns"]  # conserved; the servicer's is not
