@@ -101,7 +101,7 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
     if viewer is None and viewer_mode != "none":  # --- viewer: built here, it needs the plant
         from facility.viewer import RunViewer
 
-        viewer = RunViewer(viewer_mode, out_dir, plant, columns, title=scn.name)  # --- end viewer
+        viewer = RunViewer(viewer_mode, out_dir, plant, columns, title=scn.name, scenario=scn)  # --- end viewer
     meta = {
         "scenario": scn.name,
         "plant": plant.name,

@@ -62,8 +62,10 @@ def read_rrd(path: Path) -> tuple[dict[str, dict[str, np.ndarray]], set[str]]:
         for name in rb.schema.names:
             if name == "sim_time":
                 parts[chunk.entity_path]["t_ns"].append(rb.column(name).cast("int64").to_numpy())
-            elif not name.startswith("rerun.controls"):
-                parts[chunk.entity_path][name].append(np.array(rb.column(name).to_pylist(), dtype=float))
+            elif name not in ("log_time", "log_tick") and not name.startswith("rerun.controls"):  # log(): own timelines
+                values = rb.column(name).to_pylist()
+                text = name.startswith("TextLog:")
+                parts[chunk.entity_path][name].append(np.array(values, dtype=object if text else float))
     temporal = {}
     for entity, cols in parts.items():
         t = np.concatenate(cols.pop("t_ns"))
@@ -448,3 +450,137 @@ def test_live_stream_plots_minmax_bins_while_run_rrd_keeps_every_cycle(tmp_path)
     assert len(full["/inertial/lwr/link_7"]["t_ns"]) == n // STRIDE  # run.rrd: the bodies at 50 Hz
     t_body = dec["/inertial/lwr/link_7"]["t_ns"]
     assert len(t_body) == n // 50 and np.all(t_body % 50_000_000 == 0)  # live: 20 Hz, on the 50 ms grid
+
+
+# ---------------------------------------------------------------- contact (issue 12)
+FORCE, TORQUE = ("fx", "fy", "fz"), ("tx", "ty", "tz")
+
+@pytest.fixture(scope="module")
+def contact_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("viewer_contact")
+    scn = _scenario("contact_push_sim.yaml", 3.5)  # the probe meets the plate at ~2.67 s
+    summary = run_scenario(scn, out, viewer_mode="save")
+    assert summary["status"] == "ok"
+    temporal, static = read_rrd(out / RRD_NAME)
+    trace, _ = read_trace(out)
+    return scn, summary, temporal, static, trace
+
+
+@pytest.fixture(scope="module")
+def pushed_facility_run(tmp_path_factory):
+    """hil_jt_tool_push with its 5 N push (inertial +x) moved to 0.3-0.7 s."""
+    out = tmp_path_factory.mktemp("viewer_push")
+    push = [{"type": "ee_wrench", "t_s": 0.3, "duration_s": 0.4, "force_N": [5.0, 0.0, 0.0]}]
+    scn = load_scenario(SCENARIO_DIR / "hil_jt_tool_push.yaml", {"duration_s": 1.0, "faults": push})
+    summary = run_scenario(scn, out, viewer_mode="save")
+    assert summary["status"] == "ok"
+    temporal, static = read_rrd(out / RRD_NAME)
+    trace, _ = read_trace(out)
+    return scn, summary, temporal, static, trace
+
+
+def test_client_moves_in_the_inertial_view_as_recorded(contact_run):
+    scn, summary, temporal, static, trace = contact_run
+    k = np.arange(0, summary["steps"], STRIDE)
+    pos, rot = _pose(temporal["/inertial/client"])
+    np.testing.assert_allclose(pos, _cols(trace, "client_pos", "xyz")[k], atol=2e-6)
+    np.testing.assert_allclose(rot, _rot_wxyz(_cols(trace, "client_quat", "wxyz")[k]), atol=2e-6)
+    assert np.ptp(pos[:, 0]) > 1e-4  # pushed: the check would see a client left where it started
+    assert {"/inertial/client/box", "/inertial/client/capsule"} <= static  # body + plate, handle
+
+
+def test_contact_arrow_starts_at_the_probe_on_the_plate_and_points_out_of_it(contact_run):
+    """The arrow, from ee_pos/ee_quat and contact_*, checked against the client's own pose:
+    in contact its origin (the probe centre) is one probe radius in front of the plate's
+    face, and the force on the tool points out of the plate (-x of the client)."""
+    from facility.viewer.arrows import ARROW_M_PER_N
+
+    scn, summary, temporal, static, trace = contact_run
+    arrows = temporal["/inertial/forces/contact_force"]
+    k = np.arange(0, summary["steps"], STRIDE)
+    np.testing.assert_array_equal(arrows["t_ns"], k * 1_000_000)
+    origin, vec = arrows["Arrows3D:origins"][:, 0], arrows["Arrows3D:vectors"][:, 0]
+    np.testing.assert_allclose(np.linalg.norm(vec, axis=1),
+                               np.linalg.norm(_cols(trace, "contact", FORCE)[k], axis=1) * ARROW_M_PER_N, atol=1e-6)
+    touching = (trace["in_contact"][k] > 0.5) & (np.linalg.norm(vec, axis=1) > 1.0 * ARROW_M_PER_N)
+    assert touching.sum() >= 5, touching.sum()
+    c_rot = _rot_wxyz(_cols(trace, "client_quat", "wxyz")[k][touching])
+    local = np.einsum("nji,nj->ni", c_rot, origin[touching] - _cols(trace, "client_pos", "xyz")[k][touching])
+    client = scn.client.params()
+    face_x = client.plate_pos_m[0] - client.plate_half_m[0]
+    np.testing.assert_allclose(local[:, 0], face_x - scn.arm.tool.probe_radius_m, atol=1e-3)  # mm penetration
+    assert np.all(np.abs(local[:, 1:] - np.asarray(client.plate_pos_m[1:])) < client.plate_half_m[1])  # on the plate
+    normal_part = np.einsum("nij,nj->ni", np.transpose(c_rot, (0, 2, 1)), vec[touching])[:, 0]
+    assert np.all(normal_part < 0), normal_part
+
+
+def test_contact_plots_and_events_hold_the_trace(contact_run):
+    _, summary, temporal, _, trace = contact_run
+    steps = summary["steps"]
+    np.testing.assert_allclose(temporal["/plots/ft/contact/force_N"]["Scalars:scalars"], _cols(trace, "contact", FORCE))
+    np.testing.assert_allclose(temporal["/plots/ft/contact/torque_Nm"]["Scalars:scalars"], _cols(trace, "contact", TORQUE))
+    state = temporal["/plots/contact/state"]["Scalars:scalars"]
+    np.testing.assert_array_equal(state, np.column_stack([trace["in_contact"], trace["gripper_closed"]]))
+    np.testing.assert_allclose(temporal["/plots/client/linvel_mmps"]["Scalars:scalars"],
+                               _cols(trace, "client_linvel", "xyz") * 1e3)
+    assert len(temporal["/plots/client/angvel_degps"]["t_ns"]) == steps
+    events = temporal["/events/contact"]
+    first = int(np.flatnonzero(trace["in_contact"] > 0.5)[0])
+    assert events["TextLog:text"][0, 0] == f"contact begins at t={trace['t_s'][first]:.3f} s"
+    assert events["t_ns"][0] == round(trace["t_s"][first] * 1e9)
+
+
+def test_facility_arrows_in_both_views_show_the_push(pushed_facility_run):
+    """The truth arrow is the 5 N push (inertial +x) in the inertial view; in the lab and the
+    inertial view each arrow, taken back to the tool frame with that view's tool-body pose,
+    is the trace's force; the compensated reading's arrow agrees with the truth's."""
+    from facility.viewer.arrows import ARROW_M_PER_N
+
+    scn, summary, temporal, _, trace = pushed_facility_run
+    k = np.arange(0, summary["steps"], STRIDE)
+    t = trace["t_s"][k]
+    inside = (t > 0.32) & (t < 0.68)  # clear of the push's edges (the F/T columns lag one cycle)
+    truth = temporal["/inertial/forces/contact_force"]["Arrows3D:vectors"][:, 0]
+    np.testing.assert_allclose(truth[inside], np.tile([5.0 * ARROW_M_PER_N, 0, 0], (inside.sum(), 1)), atol=1e-4)
+    assert np.abs(truth[~((t > 0.29) & (t < 0.71))]).max() < 1e-9  # no push, no arrow
+    for view in ("inertial", "lab"):
+        body_pos, body_rot = _pose(temporal[f"/{view}/lwr/tool_body"])
+        for stem in ("contact", "ft_comp"):
+            a = temporal[f"/{view}/forces/{stem}_force"]
+            local = np.einsum("nji,nj->ni", body_rot, a["Arrows3D:vectors"][:, 0]) / ARROW_M_PER_N
+            np.testing.assert_allclose(local, _cols(trace, stem, FORCE)[k], atol=2e-4, err_msg=f"{view} {stem}")
+            np.testing.assert_allclose(a["Arrows3D:origins"][:, 0], body_pos, atol=2e-5)  # no probe: the flange
+    comp = temporal["/inertial/forces/ft_comp_force"]["Arrows3D:vectors"][:, 0]
+    assert np.abs(comp[inside] - truth[inside]).max() < 0.2 * ARROW_M_PER_N  # within 0.2 N
+
+
+def test_facility_ft_plots_per_sensor(pushed_facility_run):
+    _, summary, temporal, _, trace = pushed_facility_run
+    for stem in ("ft_wrist", "ft_comp", "contact"):
+        np.testing.assert_allclose(temporal[f"/plots/ft/{stem}/force_N"]["Scalars:scalars"], _cols(trace, stem, FORCE))
+        np.testing.assert_allclose(temporal[f"/plots/ft/{stem}/torque_Nm"]["Scalars:scalars"], _cols(trace, stem, TORQUE))
+    assert "/plots/contact/state" in temporal  # in_contact (the wrist sensor's truth columns)
+
+
+def test_paper_runs_have_no_contact_entities(facility_run, reference_run):
+    for _, _, temporal, static, _ in (facility_run, reference_run):
+        names = list(temporal) + list(static)
+        assert not [e for e in names if "/forces/" in e or e.startswith(("/plots/ft", "/plots/contact", "/plots/client",
+                                                                           "/events/contact", "/inertial/client"))]
+
+
+def test_a_second_robot_under_its_own_prefix_is_posed_from_its_columns():
+    """Another instance of the KUKA ("client_kuka/kuka_a1"..) reads client_kuka_q_*; the
+    servicer's KUKA keeps kuka_q_*; the client's free joint reads client_pos/quat."""
+    m = mujoco.MjModel.from_xml_string("""
+    <mujoco><worldbody>
+      <body name="kuka/kuka_link1"><joint name="kuka/kuka_a1" axis="0 0 1"/><geom size="0.1"/></body>
+      <body name="client_kuka/kuka_link1"><joint name="client_kuka/kuka_a1" axis="0 0 1"/><geom size="0.1"/></body>
+      <body name="client"><freejoint name="client_free"/><geom size="0.1"/></body>
+    </worldbody></mujoco>""")
+    cols = ["t_s", "kuka_q_1", "client_kuka_q_1"] + [f"client_pos_{a}" for a in "xyz"] + [f"client_quat_{a}" for a in "wxyz"]
+    adr, idx = joint_columns(m, cols)
+    assert dict(zip(adr.tolist(), [cols[i] for i in idx])) == {
+        0: "kuka_q_1", 1: "client_kuka_q_1", 2: "client_pos_x", 3: "client_pos_y", 4: "client_pos_z",
+        5: "client_quat_w", 6: "client_quat_x", 7: "client_quat_y", 8: "client_quat_z"}
+    assert body_entity_paths(m, "lab")[1:3] == ["lab/kuka/kuka_link1", "lab/client_kuka/kuka_link1"]

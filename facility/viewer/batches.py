@@ -26,6 +26,8 @@ _COMPONENTS = {  # kind -> (component, component type, archetype, arrow type)
     "translation": ("Transform3D:translation", "rerun.components.Translation3D", "rerun.archetypes.Transform3D", _VEC3),
     "quaternion": ("Transform3D:quaternion", "rerun.components.RotationQuat", "rerun.archetypes.Transform3D", _VEC4),
     "scalars": ("Scalars:scalars", "rerun.components.Scalar", "rerun.archetypes.Scalars", _SCALARS),
+    "arrow_vectors": ("Arrows3D:vectors", "rerun.components.Vector3D", "rerun.archetypes.Arrows3D", _VEC3),
+    "arrow_origins": ("Arrows3D:origins", "rerun.components.Position3D", "rerun.archetypes.Arrows3D", _VEC3),
 }
 
 
@@ -59,6 +61,12 @@ class BatchBuilder:
         # A plain (not list) column holds one instance per row; rerun wraps it.
         self._add(entity, "translation", pa.FixedSizeListArray.from_arrays(np.ravel(pos_m), type=_VEC3))
         self._add(entity, "quaternion", pa.FixedSizeListArray.from_arrays(np.ravel(quat_xyzw), type=_VEC4))
+
+    def add_arrows(self, entity: str, origins_m: np.ndarray, vectors_m: np.ndarray) -> None:
+        """One Arrows3D instance per row: ``origins_m``, ``vectors_m`` (n, 3) [m], float32."""
+        for kind, v in (("arrow_origins", origins_m), ("arrow_vectors", vectors_m)):
+            flat = np.ravel(np.asarray(v, dtype=np.float32))
+            self._add(entity, kind, pa.FixedSizeListArray.from_arrays(flat, type=_VEC3))
 
     def add_scalars(self, entity: str, values: np.ndarray) -> None:
         """``values`` (n, k): k scalars per row (one plotted line each)."""

@@ -7,11 +7,14 @@ import rerun.blueprint as rrb
 from facility.viewer.scene import CameraHint
 from facility.viewer.series import Series
 
-__all__ = ["default_blueprint", "EVENTS_ENTITY"]
+__all__ = ["default_blueprint", "EVENTS_ENTITY", "CONTACT_EVENTS_ENTITY", "CONTACT_PLOTS"]
 
 EVENTS_ENTITY = "events"
+CONTACT_EVENTS_ENTITY = "events/contact"  # contact begins/ends, gripper closes: info lines
 
-_FULL_WIDTH = ("plots/joints/",)  # seven lines: a row of their own
+_FULL_WIDTH = ("plots/joints/", "plots/contact/")  # seven lines, or a state strip: a row of their own
+# Plots of contact and capture (series.contact_series_for): a tab of their own beside the motion's.
+CONTACT_PLOTS = ("plots/ft/", "plots/contact/", "plots/client/")
 
 
 def _view3d(origin: str, title: str, camera: CameraHint) -> rrb.Spatial3DView:
@@ -42,11 +45,18 @@ def default_blueprint(scenes: list[tuple[str, str, CameraHint]], series: list[Se
     """``scenes``: (entity root, title, camera) per 3D view, top to bottom."""
     views3d = [_view3d(root, title, cam) for root, title, cam in scenes]
     # A safety stop (rule, channel, value, limit) shows as a log line at its time.
-    events = rrb.TextLogView(origin=EVENTS_ENTITY, name="Safety events")
+    has_contact = any(s.entity.startswith(CONTACT_PLOTS) for s in series)
+    events = rrb.TextLogView(origin=EVENTS_ENTITY,
+                             name="Events (safety stop, contact, capture)" if has_contact else "Safety events")
     shares = [5, 1] if len(views3d) == 1 else [3] + [2] * (len(views3d) - 1) + [1]
     left = rrb.Vertical(*views3d, events, row_shares=shares)
+    motion = [s for s in series if not s.entity.startswith(CONTACT_PLOTS)]
+    contact = [s for s in series if s.entity.startswith(CONTACT_PLOTS)]
+    plots = rrb.Vertical(*_plot_rows(motion), name="Motion")
+    if contact:  # the contact tab first: the reason for such a run
+        plots = rrb.Tabs(rrb.Vertical(*_plot_rows(contact), name="Contact, F/T"), plots)
     return rrb.Blueprint(
-        rrb.Horizontal(left, rrb.Vertical(*_plot_rows(series)), column_shares=[2, 3]),
+        rrb.Horizontal(left, plots, column_shares=[2, 3]),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="collapsed"),

@@ -17,7 +17,8 @@ import numpy as np
 import rerun as rr
 
 from facility.viewer.batches import TIMELINE, BatchBuilder
-from facility.viewer.blueprint import EVENTS_ENTITY, default_blueprint
+from facility.viewer.arrows import TOOL_SITE_NAME, ForceArrows
+from facility.viewer.blueprint import CONTACT_EVENTS_ENTITY, EVENTS_ENTITY, default_blueprint
 from facility.viewer.decimate import minmax_decimate
 from facility.viewer.scene import SceneMirror
 from facility.viewer.series import Series, series_for
@@ -26,6 +27,9 @@ from facility.viewer.sinks import open_sink
 __all__ = ["SceneSpec", "ViewerSpec", "ViewerCore", "APPLICATION_ID"]
 
 APPLICATION_ID = "oos_facility"
+# 0/1 columns whose changes are logged as events: name -> (text when it becomes 0, when 1)
+_FLAG_TEXT = {"in_contact": ("contact ends", "contact begins"), "gripper_closed": ("gripper opens", "gripper closes")}
+_MAX_FLAG_LINES = 2  # per column and send; then one line counts the rest (a chattering contact)
 
 
 @dataclass(frozen=True)
@@ -38,6 +42,7 @@ class SceneSpec:
     qpos0: np.ndarray
     mocap_pos: np.ndarray
     mocap_quat_wxyz: np.ndarray
+    arrows: str | None = None  # force arrows (arrows.py): "trace" (inertial views), "site" (the lab), None
 
 
 @dataclass(frozen=True)
@@ -56,6 +61,7 @@ class ViewerSpec:
     ports: dict = field(default_factory=dict)
     live_plot_hz: float = 100.0  # bins [Hz] of the live plots (two samples per bin); 0: every row
     live_transform_hz: float = 0.0  # rate [Hz] of the live body transforms; 0: decimate_hz
+    probe_tip_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # where force arrows start, tool frame [m]
 
 
 def _split(n: int, size: int) -> list[range]:
@@ -76,8 +82,15 @@ class ViewerCore:
         self.live_transform_stride = max(1, round(1.0 / (live_hz * spec.dt_s)))
         self._send_rows = max(1, round(spec.send_period_s / spec.dt_s))
         self._t_col = self.columns.index("t_s")
-        self.scenes = [SceneMirror(s.root, s.model, self.columns, (s.qpos0, s.mocap_pos, s.mocap_quat_wxyz))
+        self.scenes = [SceneMirror(s.root, s.model, self.columns, (s.qpos0, s.mocap_pos, s.mocap_quat_wxyz),
+                                   sites=(TOOL_SITE_NAME,) if s.arrows == "site" else ())
                        for s in spec.scenes]
+        self.arrows = [ForceArrows(s.root, self.columns, spec.probe_tip_m, s.arrows) if s.arrows else None
+                       for s in spec.scenes]
+        self.arrows = [a if a is not None and a.specs and (a.frame == "trace" or m.site_ids[TOOL_SITE_NAME] >= 0)
+                       else None for a, m in zip(self.arrows, self.scenes)]
+        self._flags = [(c, self.columns.index(c)) for c in _FLAG_TEXT if c in self.columns]
+        self._flag_last = {c: 0.0 for c, _ in self._flags}
         self.series: list[Series] = series_for(self.columns)
         blueprint = default_blueprint([(m.root, s.title, m.camera()) for m, s in zip(self.scenes, spec.scenes)],
                                       self.series)
@@ -98,6 +111,10 @@ class ViewerCore:
                 scene.log_static(rec)
             for s in self.series:
                 rec.log(s.entity, rr.SeriesLines(names=list(s.names)), static=True)
+            for arrows in filter(None, self.arrows):
+                for a in arrows.specs:
+                    rec.log(arrows.entity(a), rr.Arrows3D.from_fields(colors=[a.color], radii=[0.004],
+                                                                      labels=[a.label]), static=True)
 
     def add_rows(self, rows: np.ndarray) -> None:
         """Take the next rows of the trace (in order); send when a period is complete."""
@@ -115,6 +132,7 @@ class ViewerCore:
             return
         rows, first = self._buf[: self._n], self._rows_sent
         t_s = rows[:, self._t_col]
+        self._log_flag_changes(rows, t_s)
         file_rec, live_rec = self.sink.file_rec, self.sink.live_rec
         max_e = self.spec.max_entities_per_send
         for part in _split(len(self.series), max_e):
@@ -135,7 +153,7 @@ class ViewerCore:
         sampled = rows[(-first) % stride:: stride]
         if not len(sampled):
             return
-        for scene in self.scenes:
+        for scene, arrows in zip(self.scenes, self.arrows):
             pos, quat_xyzw = scene.poses(sampled)
             entities = scene.moving_entities
             for part in _split(len(entities), self.spec.max_entities_per_send):
@@ -143,6 +161,31 @@ class ViewerCore:
                 for i in part:
                     batch.add_transforms(entities[i], pos[i], quat_xyzw[i])
                 self._send(rec, batch)
+            if arrows is not None:  # the tool frame: the trace's ee pose, or the mirror's site just posed
+                batch = BatchBuilder(sampled[:, self._t_col])
+                site = (scene.site_pos_m[:, 0], scene.site_rot[:, 0]) if arrows.frame == "site" else (None, None)
+                for entity, origins, vectors in arrows.compute(sampled, *site):
+                    batch.add_arrows(entity, origins, vectors)
+                self._send(rec, batch)
+
+    def _log_flag_changes(self, rows: np.ndarray, t_s: np.ndarray) -> None:
+        """in_contact / gripper_closed changes as info lines of the events log (a few per send)."""
+        for name, col in self._flags:
+            v = rows[:, col] > 0.5
+            prev = np.concatenate([[self._flag_last[name] > 0.5], v[:-1]])
+            changes = np.flatnonzero(v != prev)
+            self._flag_last[name] = float(rows[-1, col])
+            for n, i in enumerate(changes):
+                if n == _MAX_FLAG_LINES:
+                    text = f"{name}: {len(changes) - n} more changes until t={t_s[-1]:.3f} s"
+                    i = changes[-1]
+                else:
+                    text = f"{_FLAG_TEXT[name][int(v[i])]} at t={t_s[i]:.3f} s"
+                for rec in self.sink.streams:
+                    rec.set_time(TIMELINE, duration=float(t_s[i]))
+                    rec.log(CONTACT_EVENTS_ENTITY, rr.TextLog(text, level=rr.TextLogLevel.INFO))
+                if n == _MAX_FLAG_LINES:
+                    break
 
     def _plots(self, part, t_s: np.ndarray, values: list[np.ndarray], first_row: int | None = None) -> BatchBuilder:
         """The series ``part`` as one batch: every row, or (``first_row`` given) min/max bins."""

@@ -54,11 +54,14 @@ class ViewerStats:
     sends: int = 0  # send_dataframe calls the worker made
 
 
-def servicer_display_model(servicer_model) -> mujoco.MjModel:
+def servicer_display_model(servicer_model, tool=None, client=None) -> mujoco.MjModel:
     """A MuJoCo model of the virtual servicer (rigid arm), for display only.
 
     Built from the facility's Pinocchio servicer model (``facility.models.pinocchio_servicer``):
-    the satellite mass and inertia of its free-flyer joint and the ``lwr_mount`` frame.
+    the satellite mass and inertia of its free-flyer joint and the ``lwr_mount`` frame;
+    with ``tool`` (facility.models.ToolParams) the tool and its probe on the flange, with
+    ``client`` (a scenario's ``ClientCfg``) the client satellite as a free body, posed
+    from the trace's ``client_pos_*`` / ``client_quat_*`` (on the facility: its virtual state).
     """
     import pinocchio as pin
 
@@ -67,19 +70,32 @@ def servicer_display_model(servicer_model) -> mujoco.MjModel:
     x, y, z, w = pin.Quaternion(placement.rotation).coeffs()  # Pinocchio coeffs are xyzw
     mount = MountPose(tuple(map(float, placement.translation)), (float(w), float(x), float(y), float(z)))
     sat = SatelliteParams(float(inertia.mass), tuple(float(v) for v in np.diag(inertia.inertia)))
-    return compile_spec(servicer_spec(sat, mount, JointParams("rigid")))
+    spec = servicer_spec(sat, mount, JointParams("rigid"), tool)
+    if client is not None:
+        from facility.client.model import add_client
+
+        add_client(spec, client.params(), client.pos_m, client.quat_wxyz)
+    return compile_spec(spec)
 
 
-def _scene_specs(plant) -> list[SceneSpec]:
+def _scene_specs(plant, scenario=None) -> list[SceneSpec]:
+    """The 3D views of ``plant``; ``scenario`` (optional) adds its tool and client where
+    the plant's own model lacks them (the facility's virtual servicer) and the force arrows."""
     d = plant.data
     start = (d.qpos.copy(), d.mocap_pos.copy(), d.mocap_quat.copy())
+    tool = scenario.arm.tool.params() if scenario is not None and scenario.arm.tool is not None else None
+    client = getattr(scenario, "client", None)
+    arrows = "trace" if tool is not None else None
     if getattr(plant, "servicer_model", None) is not None:  # the facility: lab + virtual servicer
-        servicer = servicer_display_model(plant.servicer_model)
+        servicer = servicer_display_model(plant.servicer_model, tool, client)
         rest = mujoco.MjData(servicer)
-        return [SceneSpec("lab", "Lab: KUKA + LWR + target mockup", plant.model, *start),
-                SceneSpec("inertial", "Virtual servicer, inertial frame", servicer,
-                          rest.qpos.copy(), rest.mocap_pos.copy(), rest.mocap_quat.copy())]
-    return [SceneSpec("inertial", "Servicer, inertial frame (orbit)", plant.model, *start)]
+        lab = "Lab: KUKA + LWR + " + ("client robot + mockup" if client is not None else "target mockup")
+        return [SceneSpec("lab", lab, plant.model, *start, arrows="site" if tool is not None else None),
+                SceneSpec("inertial", "Virtual servicer" + (" and client" if client is not None else "")
+                          + ", inertial frame", servicer,
+                          rest.qpos.copy(), rest.mocap_pos.copy(), rest.mocap_quat.copy(), arrows=arrows)]
+    title = "Servicer" + (" and client" if client is not None else "") + ", inertial frame (orbit)"
+    return [SceneSpec("inertial", title, plant.model, *start, arrows=arrows)]
 
 
 class RunViewer:
@@ -110,13 +126,16 @@ class RunViewer:
         spawn_port, grpc_port, web_port: the native viewer's port (default 9876); the
             web mode's gRPC and HTTP ports (default: free ones).
         title: the recording's name (default: the output folder's name).
+        scenario: the run's scenario: its tool and client in the 3D views where the plant's
+            model lacks them, the probe where the force arrows start (optional).
     """
 
     def __init__(self, mode: str = "save", out_dir: Path | None = None, plant=None, columns: list[str] | None = None,
                  decimate_hz: float = 50.0, send_period_s: float | None = None, max_entities_per_send: int = 16,
                  linger: bool = True, in_process: bool = False, spawn_port: int = 9876,
                  grpc_port: int | None = None, web_port: int | None = None, title: str | None = None,
-                 live_plot_hz: float = LIVE_PLOT_HZ, live_transform_hz: float = LIVE_TRANSFORM_HZ) -> None:
+                 live_plot_hz: float = LIVE_PLOT_HZ, live_transform_hz: float = LIVE_TRANSFORM_HZ,
+                 scenario=None) -> None:
         if mode not in VIEWER_MODES:
             raise FacilityError(f"viewer mode {mode!r} is unknown; choose one of {list(VIEWER_MODES)}")
         self.mode = mode
@@ -143,9 +162,11 @@ class RunViewer:
         # ``title``: the run's name as the user knows it (out_dir may be a partial folder).
         label = title or (Path(out_dir).name if out_dir is not None else None)
         name = f"{label} ({plant.name})" if label else plant.name
-        spec = ViewerSpec(mode, Path(out_dir) if out_dir is not None else None, self.columns, _scene_specs(plant),
-                          float(plant.model.opt.timestep), decimate_hz, send_period_s, max_entities_per_send,
-                          name, ports, live_plot_hz, live_transform_hz)
+        tool = scenario.arm.tool if scenario is not None else None
+        probe = tuple(tool.probe_tip_m) if tool is not None and tool.probe_radius_m > 0 else (0.0, 0.0, 0.0)
+        spec = ViewerSpec(mode, Path(out_dir) if out_dir is not None else None, self.columns,
+                          _scene_specs(plant, scenario), float(plant.model.opt.timestep), decimate_hz, send_period_s,
+                          max_entities_per_send, name, ports, live_plot_hz, live_transform_hz, probe)
         if in_process:
             self._core = ViewerCore(spec)
             self.url, self.rrd_path = self._core.sink.url, self._core.sink.rrd_path

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 import rerun as rr
 
+from facility.client.model import CLIENT_BODY
 from facility.models import JOINT_NAMES, KUKA_PREFIX, LWR_PREFIX, MOTOR_NAMES, SAT_BODY
 
 __all__ = ["SceneMirror", "CameraHint", "joint_columns", "body_entity_paths", "VISIBLE_GROUPS"]
@@ -25,6 +26,8 @@ _XYZW = [1, 2, 3, 0]  # index a wxyz quaternion to get xyzw
 _PLANE_HALF_THICKNESS_M = 0.005
 _PLANE_INFINITE_HALF_SIZE_M = 5.0  # a plane of size 0 is infinite in MuJoCo
 _G = mujoco.mjtGeom
+# Free bodies the trace records: body name -> (position column stem, quaternion column stem).
+_FREE_BODY_COLUMNS = {SAT_BODY: ("base_pos", "base_quat"), CLIENT_BODY: ("client_pos", "client_quat")}
 
 
 @dataclass(frozen=True)
@@ -39,17 +42,24 @@ def _columns_for_joint(model: mujoco.MjModel, j: int, index: dict[str, int]) -> 
     """Trace columns holding joint ``j``'s qpos, or None if the trace does not record it."""
     name = model.joint(j).name
     if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
-        if model.body(model.jnt_bodyid[j]).name != SAT_BODY:
+        body = model.body(model.jnt_bodyid[j]).name
+        if body not in _FREE_BODY_COLUMNS:
             return None
-        # MuJoCo's free joint: position, then the quaternion wxyz, as in the trace.
-        cols = [f"base_pos_{a}" for a in "xyz"] + [f"base_quat_{a}" for a in "wxyz"]
+        # MuJoCo's free joint: position, then the quaternion wxyz, as in the trace (the
+        # client's columns are its free joint's qpos: facility.client.client_io).
+        pos, quat = _FREE_BODY_COLUMNS[body]
+        cols = [f"{pos}_{a}" for a in "xyz"] + [f"{quat}_{a}" for a in "wxyz"]
     elif name.startswith(LWR_PREFIX) and name[len(LWR_PREFIX):] in JOINT_NAMES:
         cols = [f"q_{JOINT_NAMES.index(name[len(LWR_PREFIX):]) + 1}"]
     elif name.startswith(LWR_PREFIX) and name[len(LWR_PREFIX):] in MOTOR_NAMES:
         i = MOTOR_NAMES.index(name[len(LWR_PREFIX):]) + 1
         cols = [f"theta_{i}" if f"theta_{i}" in index else f"q_{i}"]
-    elif name.startswith(KUKA_PREFIX + "kuka_a"):
-        cols = [f"kuka_q_{name[len(KUKA_PREFIX + 'kuka_a'):]}"]
+    elif "kuka_a" in name:
+        # The servicer's KUKA ("kuka/kuka_a3": kuka_q_3) and any other instance of the same
+        # robot under its own prefix ("client_kuka/kuka_a3": client_kuka_q_3).
+        prefix, axis = name.rsplit("kuka_a", 1)
+        stem = "kuka" if prefix == KUKA_PREFIX else prefix.strip("/").replace("/", "_")
+        cols = [f"{stem}_q_{axis}"]
     else:
         return None
     return cols if all(c in index for c in cols) else None
@@ -184,10 +194,12 @@ class SceneMirror:
         columns: the trace's column names (joints are found by name, see ``joint_columns``).
         start: initial (qpos, mocap_pos, mocap_quat wxyz), e.g. the plant's after reset;
             default the model's qpos0 and mocap poses.
+        sites: names of sites whose world poses ``poses`` also gives (``site_pos_m``,
+            ``site_rot``; a name the model lacks maps to id -1 and is never filled).
     """
 
     def __init__(self, root: str, model: mujoco.MjModel, columns: list[str],
-                 start: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
+                 start: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, sites: tuple[str, ...] = ()) -> None:
         self.root = root
         self.model = model
         self.data = mujoco.MjData(model)
@@ -206,6 +218,11 @@ class SceneMirror:
                                     if model.body_weldid[b] != 0 and model.body_mocapid[b] < 0], dtype=int)
         self.static_ids = [b for b in sorted(self._shapes) if b not in set(self.moving_ids.tolist())]
         self._qpos_adr, self._col_idx = joint_columns(model, columns)
+        ids = {model.site(i).name: i for i in range(model.nsite)}
+        self.site_ids = {name: ids.get(name, -1) for name in sites}
+        self._sites = np.array([i for i in self.site_ids.values() if i >= 0], dtype=int)
+        self.site_pos_m = np.zeros((0, len(self._sites), 3))  # (rows, sites, 3) of the last ``poses`` call
+        self.site_rot = np.zeros((0, len(self._sites), 3, 3))
 
     @property
     def moving_entities(self) -> list[str]:
@@ -232,12 +249,18 @@ class SceneMirror:
         nb, ns = len(self.moving_ids), len(rows)
         pos = np.empty((ns, nb, 3), dtype=np.float32)
         quat_wxyz = np.empty((ns, nb, 4), dtype=np.float32)
-        m, d, ids = self.model, self.data, self.moving_ids
+        m, d, ids, sites = self.model, self.data, self.moving_ids, self._sites
+        if len(sites):
+            self.site_pos_m = np.empty((ns, len(sites), 3))
+            self.site_rot = np.empty((ns, len(sites), 3, 3))
         for i in range(ns):
             d.qpos[self._qpos_adr] = rows[i, self._col_idx]
             mujoco.mj_kinematics(m, d)
             pos[i] = d.xpos[ids]
             quat_wxyz[i] = d.xquat[ids]
+            if len(sites):
+                self.site_pos_m[i] = d.site_xpos[sites]
+                self.site_rot[i] = d.site_xmat[sites].reshape(-1, 3, 3)
         return pos.transpose(1, 0, 2), quat_wxyz[:, :, _XYZW].transpose(1, 0, 2)
 
     def camera(self) -> CameraHint:

@@ -9,7 +9,7 @@ import numpy as np
 
 from facility.summary import quat_angle_deg
 
-__all__ = ["Series", "series_for", "euler321_from_quat_wxyz"]
+__all__ = ["Series", "series_for", "contact_series_for", "euler321_from_quat_wxyz"]
 
 _XYZ = ("x", "y", "z")
 _WXYZ = ("w", "x", "y", "z")
@@ -76,4 +76,42 @@ def series_for(columns: list[str]) -> list[Series]:
             Series("plots/emulation/base_ori_err_deg", "Emulation error, base attitude [deg]", ("angle",),
                    lambda r: quat_angle_deg(r[:, lab_quat], r[:, base_quat])[:, None]),
         ]
+    return out + contact_series_for(columns)
+
+
+_W_F, _W_T = ("fx", "fy", "fz"), ("tx", "ty", "tz")
+# F/T sensors and truth the trace may carry: column stem -> title
+_WRENCHES = (
+    ("ft_wrist", "Wrist F/T, raw reading (sensor frame)"),
+    ("ft_comp", "Wrist F/T, tool compensated (sensor frame)"),
+    ("contact", "Contact wrench on the tool, truth (tool frame)"),
+    ("ft_client", "Client flange F/T (sensor frame)"),
+)
+
+
+def contact_series_for(columns: list[str]) -> list[Series]:
+    """The contact plots: one force and one torque panel per F/T sensor (and the truth),
+    the contact and gripper state as 0/1 steps, the client's twist; none without them."""
+    ix = {c: i for i, c in enumerate(columns)}
+
+    def cols(*names: str) -> np.ndarray:
+        return np.array([ix[n] for n in names])
+
+    out: list[Series] = []
+    for stem, title in _WRENCHES:
+        if f"{stem}_fx" not in ix:
+            continue
+        f, t = cols(*(f"{stem}_{a}" for a in _W_F)), cols(*(f"{stem}_{a}" for a in _W_T))
+        out += [Series(f"plots/ft/{stem}/force_N", f"{title}: force [N]", _W_F, lambda r, f=f: r[:, f]),
+                Series(f"plots/ft/{stem}/torque_Nm", f"{title}: torque [N m]", _W_T, lambda r, t=t: r[:, t])]
+    flags = tuple(n for n in ("in_contact", "gripper_closed") if n in ix)
+    if flags:
+        idx = cols(*flags)
+        out.append(Series("plots/contact/state", "Contact and gripper state [0/1]", flags, lambda r: r[:, idx]))
+    if "client_linvel_x" in ix:
+        v, w = cols(*(f"client_linvel_{a}" for a in _XYZ)), cols(*(f"client_angvel_{a}" for a in _XYZ))
+        out += [Series("plots/client/linvel_mmps", "Client velocity, inertial [mm/s]", _XYZ,
+                       lambda r: r[:, v] * 1e3),
+                Series("plots/client/angvel_degps", "Client angular velocity, inertial [deg/s]", _XYZ,
+                       lambda r: np.rad2deg(r[:, w]))]
     return out
