@@ -25,9 +25,9 @@ from facility.models import LWR_PREFIX, TOOL_SITE
 
 __all__ = ["ForceArrows", "ArrowSpec", "ARROW_M_PER_N", "TOOL_SITE_NAME", "arrow_specs"]
 
-# 20 mm per newton: the contact scenarios' ~5 N preload is a 0.1 m arrow, the size of the
-# tool; a display choice, not physics.
-ARROW_M_PER_N = 0.02
+# 80 mm per newton: the contact scenarios' ~5 N preload is a 0.4 m arrow, clear of the
+# tool and the plate and visible in a view of the whole lab; a display choice, not physics.
+ARROW_M_PER_N = 0.08
 TOOL_SITE_NAME = LWR_PREFIX + TOOL_SITE
 
 # channel stem -> (entity leaf, colour RGBA, label)

@@ -113,8 +113,8 @@ class ViewerCore:
                 rec.log(s.entity, rr.SeriesLines(names=list(s.names)), static=True)
             for arrows in filter(None, self.arrows):
                 for a in arrows.specs:
-                    rec.log(arrows.entity(a), rr.Arrows3D.from_fields(colors=[a.color], radii=[0.004],
-                                                                      labels=[a.label]), static=True)
+                    # No label: rerun draws it over the arrow; the entity path names it.
+                    rec.log(arrows.entity(a), rr.Arrows3D.from_fields(colors=[a.color], radii=[0.012]), static=True)
 
     def add_rows(self, rows: np.ndarray) -> None:
         """Take the next rows of the trace (in order); send when a period is complete."""
