@@ -17,6 +17,8 @@
   R_lab R_virtual^T [deg] (the summary's ``emulation`` block is their maximum and RMS).
 * ``kuka_joints.png`` (facility runs only): KUKA axis positions (solid) and the command
   the servo tracks (dashed) [deg].
+* ``contact.png`` (runs with a tool or a client only): contact force and F/T readings,
+  the client's velocity, the contact and gripper flags (facility/report_contact.py).
 
 A run that ended in a safety stop shows a vertical marker at the stop's time in every
 panel, and the rule in the legend (summary.json ``safety_stop``). Every figure has one
@@ -39,12 +41,13 @@ from matplotlib.lines import Line2D
 from scipy.spatial.transform import Rotation
 
 from facility.compare import RunData, RunDirError, load_run
+from facility.report_contact import contact_figure, has_contact
 
 __all__ = ["FIGURE_NAMES", "FORMATS", "euler321_deg", "reference_series", "tracking_series", "base_series",
            "torque_series", "emulation_series", "kuka_series", "build_figures", "write_report"]
 
 FIGURE_NAMES = ("reference_trajectory", "tracking_error", "base_motion", "joint_torques", "emulation_error",
-                "kuka_joints")
+                "kuka_joints")  # then "contact" for runs with contact columns (facility/report_contact.py)
 FORMATS = ("png", "pdf", "svg")
 _STOP_STYLE = dict(ls=(0, (5, 2, 1, 2)), lw=1.8, alpha=0.9)  # dash-dot, apart from the runs' styles
 _XYZ = ("x", "y", "z")
@@ -288,12 +291,16 @@ def _extra_figures(runs: list[RunData]) -> dict[str, Figure]:
             (19, 7.2))
         for ax in figs["kuka_joints"].axes[6:12]:
             ax.set_ylabel("error [deg]")
+    contact = [i for i, r in enumerate(runs) if has_contact(r)]
+    if contact:  # facility/report_contact.py
+        figs["contact"] = contact_figure([runs[i] for i in contact], [_labels(runs)[i] for i in contact], contact)
     return figs
 
 
 def build_figures(runs: list[RunData]) -> dict[str, Figure]:
     """The figures of ``runs`` overlaid, keyed by FIGURE_NAMES (in that order; emulation
-    error and KUKA joints only when a facility run is among them)."""
+    error and KUKA joints only when a facility run is among them), then "contact" when a
+    run has contact columns."""
     return {
         "reference_trajectory": _figure(
             runs, reference_series,
