@@ -1,12 +1,18 @@
 """Per-stage cost of the 1 ms cycle, against the floor of the library calls it cannot avoid.
 
-Runs paper_hil_jt (facility) and paper_sim_jt (reference) unpaced with stage profiling,
+Runs the scenarios (default: the paper pair paper_hil_jt, paper_sim_jt and the contact
+pair contact_push_hil, contact_push_sim where they exist) unpaced with stage profiling,
 recording on and the viewer in the chosen mode, and prints per stage the median and
 p99 [us], the total, the real-time factor, and, measured in the same process, the floor:
 mj_step of the plant's scene plus the Pinocchio calls the cycle needs (controller terms,
 base integrator's centroidal map, facility gravity term), each timed bare in a tight loop.
 
-    python benchmarks/bench_cycle.py [--seconds 10] [--viewer save|none] [--repeat 3]
+The runs are interleaved (one run of each scenario, then the next round), so the
+contact / free-motion ratio of each plant (contact_push_hil / paper_hil_jt,
+contact_push_sim / paper_sim_jt: issue 12 asks <= 1.6 on the facility) compares cycles
+measured under the same load; it is printed per round and as the ratio of the medians.
+
+    python benchmarks/bench_cycle.py [--seconds 10] [--viewer save|none] [--repeat 3] [--scenarios a,b,...]
 """
 
 from __future__ import annotations
@@ -29,6 +35,20 @@ sys.path.insert(0, str(ROOT))
 from facility.rt_loop.loop import STAGES  # noqa: E402
 from facility.run import run_scenario  # noqa: E402
 from facility.scenario import load_scenario  # noqa: E402
+
+
+DEFAULT_SCENARIOS = ("paper_hil_jt", "paper_sim_jt", "contact_push_hil", "contact_push_sim")
+CONTACT_PAIRS = (("contact_push_hil", "paper_hil_jt"), ("contact_push_sim", "paper_sim_jt"),
+                 ("hil_jt_tool_push", "paper_hil_jt"))  # the last: the wrist F/T sensing alone, with --scenarios
+
+
+def _path(name: str) -> Path:
+    return ROOT / "scenarios" / f"{name}.yaml"
+
+
+def _median_cycle(run: dict) -> float:
+    """Median over the run's cycles of the summed stage times [us]."""
+    return float(np.median(run["stages"].sum(axis=1)))
 
 
 def _bare(fn, n: int = 5000) -> np.ndarray:
@@ -77,10 +97,14 @@ def bench(path: Path, seconds: float, viewer: str) -> dict:
             summary = run_scenario(scn, Path(tmp), profile=True, handle_sigint=False, **kwargs)
         except TypeError:  # a run_scenario without viewers
             summary = run_scenario(scn, Path(tmp), profile=True, handle_sigint=False)
+        from facility.trace import read_trace
+
+        trace, _ = read_trace(Path(tmp))
+        in_contact = trace["in_contact"] > 0.5 if "in_contact" in trace else None
     st = summary["_stage_ns"] / 1e3
     setup = build(scn)
     setup.controller(setup.plant.base_state(setup.plant.sense(), 0.0), setup.trajectory(0.0))
-    return {"summary": summary, "stages": st, "floor": floor_us(setup.plant, setup.model)}
+    return {"summary": summary, "stages": st, "floor": floor_us(setup.plant, setup.model), "in_contact": in_contact}
 
 
 def main() -> int:
@@ -88,13 +112,24 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run")
     ap.add_argument("--viewer", default="save", choices=["save", "none"])
     ap.add_argument("--repeat", type=int, default=3, help="runs per scenario (median of medians)")
+    ap.add_argument("--scenarios", default=None,
+                    help="comma-separated scenario names of scenarios/ (default: " + ",".join(DEFAULT_SCENARIOS)
+                    + ", those that exist)")
     args = ap.parse_args()
+    names = args.scenarios.split(",") if args.scenarios else [n for n in DEFAULT_SCENARIOS if _path(n).is_file()]
+    missing = [n for n in names if not _path(n).is_file()]
+    if missing:
+        print(f"error: no scenario {', '.join(missing)} in {ROOT / 'scenarios'}", file=sys.stderr)
+        return 2
     print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, mujoco {mujoco.__version__}, pin {pin.__version__}")
     print(f"each run: {args.seconds:g} s simulated at 1 kHz, recording on, viewer {args.viewer}; "
-          f"{args.repeat} runs per scenario\n")
-    for name in ("paper_hil_jt", "paper_sim_jt"):
-        runs = [bench(ROOT / "scenarios" / f"{name}.yaml", args.seconds, args.viewer) for _ in range(args.repeat)]
+          f"{args.repeat} runs per scenario, interleaved\n")
+    by_name: dict[str, list[dict]] = {n: [] for n in names}
+    for _ in range(args.repeat):  # one run of each, then again: every scenario sees the same load
+        for name in names:
+            by_name[name].append(bench(_path(name), args.seconds, args.viewer))
+    for name, runs in by_name.items():
         stages = np.concatenate([r["stages"] for r in runs])
         totals = [np.median(r["stages"].sum(axis=1)) for r in runs]
         rtfs = [r["summary"]["timing"]["real_time_factor"] for r in runs]
@@ -110,11 +145,25 @@ def main() -> int:
               f"   spread of run medians {min(totals):.1f}-{max(totals):.1f} us")
         print(f"  real-time factor        {np.median(rtfs):.1f} (runs {min(rtfs):.1f}-{max(rtfs):.1f}; "
               "includes start-up-free loop only)")
+        if runs[0]["in_contact"] is not None:
+            touch = np.concatenate([r["stages"].sum(axis=1)[r["in_contact"][:len(r["stages"])]] for r in runs])
+            if len(touch):
+                print(f"  cycles in contact       p50 {np.percentile(touch, 50):.1f} us, p99 {np.percentile(touch, 99):.1f} us "
+                      f"({len(touch)} cycles of {len(stages)})")
+            else:
+                print(f"  cycles in contact       none in {args.seconds:g} s (in_contact: MuJoCo contacts of the probe only)")
         print("  floor (bare library calls, medians):")
         for k, v in floor.items():
             print(f"    {k:<30}{v:7.1f} us")
         print(f"    {'floor total':<30}{floor_total:7.1f} us")
         print(f"  cycle / floor             {total / floor_total:.2f}x\n")
+    for contact, free in CONTACT_PAIRS:
+        if contact in by_name and free in by_name:
+            c = [_median_cycle(r) for r in by_name[contact]]
+            f = [_median_cycle(r) for r in by_name[free]]
+            rounds = "  ".join(f"{a / b:.2f}" for a, b in zip(c, f))
+            print(f"== {contact} / {free}: {np.median(c) / np.median(f):.2f} (medians {np.median(c):.1f} / "
+                  f"{np.median(f):.1f} us; per round {rounds})")
     return 0
 
 
