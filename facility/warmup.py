@@ -43,7 +43,52 @@ def _dispatchers(scn) -> list:
         from facility.friction import _friction_into
 
         out.append(_friction_into)
+    if _ft_sensor(scn):
+        from facility.tool.ft_sensor import process_into
+
+        out.append(process_into)
+    out += [d for d, _ in _contact_kernels(scn)]
+    if _virtual_client(scn):
+        import facility.client.virtual_kernels as vk
+
+        out += [vk.step_into, vk.set_state_into, vk.wrench_to_com_into]
     return out
+
+
+def _contact_kernels(scn) -> list:
+    """(dispatcher, warm-up call) of issue 12's kernels this scenario runs: the wrench term of
+    the virtual base (wrench feedback), the target-relative reference, the facility's
+    handle pose of the virtual client."""
+    out = []
+    z3, z6, q1 = np.zeros(3), np.zeros(6), np.array([1.0, 0.0, 0.0, 0.0])
+    if scn.plant == "facility" and scn.wrench_feedback:
+        from facility.base_integrator.wrench import wrench_impulse_into
+
+        out.append((wrench_impulse_into, lambda: wrench_impulse_into(z6, z3, z3.copy(), q1, 0.001, z6.copy(),
+                                                                    z6.copy(), False, z6.copy(), z3.copy(), 1.0)))
+    if scn.trajectory.relative_to is not None:
+        from controllers.relative_trajectory import compose_into
+
+        out.append((compose_into, lambda: compose_into(z3, np.eye(3), z3, z3, z3, np.eye(3), z6, z6, z3.copy(),
+                                                       np.eye(3), z6.copy(), z6.copy())))
+    if _virtual_client(scn):
+        from controllers.kernels import cross_into
+        from facility.client_robot import kernels as crk
+
+        out.append((cross_into, lambda: cross_into(z3, z3, z3.copy())))
+        out.append((crk.flange_wrench_to_com_into, crk.warm_up))
+    return out
+
+
+def _ft_sensor(scn) -> bool:
+    """The facility reads an F/T sensor: the wrist's (arm.tool with ft_sensor), or the client flange's."""
+    tool = getattr(scn.arm, "tool", None)
+    return scn.plant == "facility" and ((tool is not None and tool.ft_sensor) or getattr(scn, "client", None) is not None)
+
+
+def _virtual_client(scn) -> bool:
+    """The facility renders a client: its virtual rigid body (facility/client/virtual.py) runs each cycle."""
+    return scn.plant == "facility" and getattr(scn, "client", None) is not None
 
 
 def _cache_missing(dispatchers) -> bool:
@@ -81,6 +126,16 @@ def _compile(scn) -> None:
         from facility.friction import warm_up as warm_up_friction
 
         warm_up_friction()
+    if _ft_sensor(scn):
+        from facility.tool.ft_sensor import warm_up as warm_up_ft
+
+        warm_up_ft()
+    for _, call in _contact_kernels(scn):
+        call()
+    if _virtual_client(scn):
+        from facility.client.virtual_kernels import warm_up as warm_up_virtual_client
+
+        warm_up_virtual_client()
 
 
 def warm_up_for(scn, notify: Callable[[str], None] | None = None) -> bool:
