@@ -584,3 +584,49 @@ def test_a_second_robot_under_its_own_prefix_is_posed_from_its_columns():
         0: "kuka_q_1", 1: "client_kuka_q_1", 2: "client_pos_x", 3: "client_pos_y", 4: "client_pos_z",
         5: "client_quat_w", 6: "client_quat_x", 7: "client_quat_y", 8: "client_quat_z"}
     assert body_entity_paths(m, "lab")[1:3] == ["lab/kuka/kuka_link1", "lab/client_kuka/kuka_link1"]
+
+
+@pytest.fixture(scope="module")
+def facility_contact_run(tmp_path_factory):
+    """contact_push_hil (the facility's client robot) to 3.3 s: the probe meets the mockup at ~3.03 s."""
+    out = tmp_path_factory.mktemp("viewer_contact_hil")
+    scn = _scenario("contact_push_hil.yaml", 3.3)
+    summary = run_scenario(scn, out, viewer_mode="save")
+    assert summary["status"] == "ok"
+    temporal, static = read_rrd(out / RRD_NAME)
+    trace, _ = read_trace(out)
+    return scn, summary, temporal, static, trace
+
+
+def test_facility_lab_shows_the_client_robot_and_the_probe_on_the_mockup_plate(facility_contact_run):
+    """In the lab, two kinematic chains posed from their own joint columns (the LWR on the
+    servicer's KUKA, the mockup on the client's KUKA) must put the probe's centre (the
+    contact arrow's origin) one probe radius in front of the mockup plate's face."""
+    from facility.client.model import PLATE_GEOM
+
+    scn, summary, temporal, static, trace = facility_contact_run
+    assert {"/lab/client_kuka/kuka_link6", "/lab/client", "/inertial/client"} <= set(temporal)
+    assert {"/lab/client_kuka/kuka_base/box", "/lab/client/box"} <= static
+    k = np.arange(0, summary["steps"], STRIDE)
+    pos, rot = _pose(temporal["/inertial/client"])
+    np.testing.assert_allclose(pos, _cols(trace, "client_pos", "xyz")[k], atol=2e-6)  # the virtual client
+    plant = build(scn).plant
+    g = plant.model.geom(PLATE_GEOM)
+    assert plant.model.body(int(g.bodyid[0])).name == "client"
+    arrows = temporal["/lab/forces/contact_force"]
+    touching = (trace["in_contact"][k] > 0.5) & (np.linalg.norm(_cols(trace, "contact", FORCE)[k], axis=1) > 1.0)
+    assert touching.sum() >= 3, touching.sum()
+    body_pos, body_rot = _pose(temporal["/lab/client"])
+    origin = arrows["Arrows3D:origins"][:, 0][touching]
+    local = np.einsum("nji,nj->ni", body_rot[touching], origin - body_pos[touching]) - g.pos
+    np.testing.assert_allclose(local[:, 0], -g.size[0] - scn.arm.tool.probe_radius_m, atol=1.5e-3)
+    assert np.all(np.abs(local[:, 1:]) < g.size[1:])
+
+
+def test_facility_contact_tab_has_both_flange_sensors_and_the_client_emulation_error(facility_contact_run):
+    _, summary, temporal, _, trace = facility_contact_run
+    for stem in ("ft_wrist", "ft_comp", "contact", "ft_client", "ft_client_comp", "contact_client"):
+        np.testing.assert_allclose(temporal[f"/plots/ft/{stem}/force_N"]["Scalars:scalars"], _cols(trace, stem, FORCE))
+    err = np.linalg.norm(_cols(trace, "lab_client_pos", "xyz") - _cols(trace, "client_pos", "xyz"), axis=1) * 1e3
+    np.testing.assert_allclose(temporal["/plots/client/emulation_pos_err_mm"]["Scalars:scalars"][:, 0], err)
+    assert err.max() < 1.0  # mm: the client robot renders the virtual client

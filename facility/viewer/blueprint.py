@@ -51,10 +51,13 @@ def default_blueprint(scenes: list[tuple[str, str, CameraHint]], series: list[Se
     shares = [5, 1] if len(views3d) == 1 else [3] + [2] * (len(views3d) - 1) + [1]
     left = rrb.Vertical(*views3d, events, row_shares=shares)
     motion = [s for s in series if not s.entity.startswith(CONTACT_PLOTS)]
-    contact = [s for s in series if s.entity.startswith(CONTACT_PLOTS)]
+    ft = [s for s in series if s.entity.startswith(CONTACT_PLOTS[0])]
+    contact = [s for s in series if s.entity.startswith(CONTACT_PLOTS[1:])]
     plots = rrb.Vertical(*_plot_rows(motion), name="Motion")
-    if contact:  # the contact tab first: the reason for such a run
-        plots = rrb.Tabs(rrb.Vertical(*_plot_rows(contact), name="Contact, F/T"), plots)
+    if ft or contact:  # the contact tabs first: the reason for such a run
+        tabs = [rrb.Vertical(*_plot_rows(group), name=name)
+                for group, name in ((contact, "Contact, client"), (ft, "F/T sensors")) if group]
+        plots = rrb.Tabs(*tabs, plots)
     return rrb.Blueprint(
         rrb.Horizontal(left, plots, column_shares=[2, 3]),
         rrb.BlueprintPanel(state="collapsed"),

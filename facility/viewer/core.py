@@ -110,7 +110,7 @@ class ViewerCore:
             for scene in self.scenes:
                 scene.log_static(rec)
             for s in self.series:
-                rec.log(s.entity, rr.SeriesLines(names=list(s.names)), static=True)
+                rec.log(s.entity, rr.SeriesLines(names=list(s.names), aggregation_policy=s.aggregation), static=True)
             for arrows in filter(None, self.arrows):
                 for a in arrows.specs:
                     # No label: rerun draws it over the arrow; the entity path names it.

@@ -30,6 +30,7 @@ class Series:
     title: str
     names: tuple[str, ...]
     compute: Callable[[np.ndarray], np.ndarray]
+    aggregation: str | None = None  # rerun's zoomed-out aggregation; None: the viewer's default (average)
 
 
 def euler321_from_quat_wxyz(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -85,7 +86,9 @@ _WRENCHES = (
     ("ft_wrist", "Wrist F/T, raw reading (sensor frame)"),
     ("ft_comp", "Wrist F/T, tool compensated (sensor frame)"),
     ("contact", "Contact wrench on the tool, truth (tool frame)"),
-    ("ft_client", "Client flange F/T (sensor frame)"),
+    ("ft_client", "Client flange F/T, raw reading (sensor frame)"),
+    ("ft_client_comp", "Client flange F/T, mockup compensated (sensor frame)"),
+    ("contact_client", "Contact wrench on the client mockup, truth (sensor frame)"),
 )
 
 
@@ -107,7 +110,16 @@ def contact_series_for(columns: list[str]) -> list[Series]:
     flags = tuple(n for n in ("in_contact", "gripper_closed") if n in ix)
     if flags:
         idx = cols(*flags)
-        out.append(Series("plots/contact/state", "Contact and gripper state [0/1]", flags, lambda r: r[:, idx]))
+        # MinMax: a chattering contact shows as a 0-1 band when zoomed out, not as an average of 0.5.
+        out.append(Series("plots/contact/state", "Contact and gripper state [0/1]", flags, lambda r: r[:, idx],
+                          aggregation="MinMax"))
+    if "lab_client_pos_x" in ix:  # the client's emulation error, as the servicer base's (series_for)
+        cp, cq = cols(*(f"client_pos_{a}" for a in _XYZ)), cols(*(f"client_quat_{a}" for a in _WXYZ))
+        lp, lq = cols(*(f"lab_client_pos_{a}" for a in _XYZ)), cols(*(f"lab_client_quat_{a}" for a in _WXYZ))
+        out += [Series("plots/client/emulation_pos_err_mm", "Client emulation error, position [mm]", ("|lab - virtual|",),
+                       lambda r: np.linalg.norm(r[:, lp] - r[:, cp], axis=1, keepdims=True) * 1e3),
+                Series("plots/client/emulation_ori_err_deg", "Client emulation error, attitude [deg]", ("angle",),
+                       lambda r: quat_angle_deg(r[:, lq], r[:, cq])[:, None])]
     if "client_linvel_x" in ix:
         v, w = cols(*(f"client_linvel_{a}" for a in _XYZ)), cols(*(f"client_angvel_{a}" for a in _XYZ))
         out += [Series("plots/client/linvel_mmps", "Client velocity, inertial [mm/s]", _XYZ,
