@@ -134,3 +134,14 @@ def test_rules_absent_without_a_sensor_or_a_bound():
         sup = _groups(path, {"safety.max_contact_force_N": 3.0})  # no tool: nothing to bound
         assert not any(k.startswith(("ft_", "max_contact")) for k in sup.limits), sup.limits
         assert 3 not in sup.groups[:, 0]
+
+
+def test_client_flange_sensor_overload_tightened_below_the_mockups_weight(tmp_path):
+    """The client robot's flange sensor carries the mockup (30 kg in contact_push_hil):
+    a 100 N bound trips at the first reading, on the raw reading's force norm."""
+    summary, trace, out = _run(tmp_path, {"safety.ft_client_max_force_N": 100.0}, duration_s=0.2,
+                               path=SCENARIO_DIR / "contact_push_hil.yaml")
+    f = _norm(trace, "ft_client_f")
+    first = _assert_first(summary, trace, out, f, 100.0, "ft_client_overload_force", "ft_client_f")
+    # Row 0's reading is not the mockup's weight yet (59 N; the F/T columns of row k + 1 describe t_k).
+    assert first <= 1 and f[first] == pytest.approx(30.0 * 9.81, rel=0.05)
