@@ -39,6 +39,10 @@ def _dispatchers(scn) -> list:
                else ck.feedback_linearization_law)
     if scn.plant == "facility":
         out += [fk.servo_into, fk.solve6, fk.momentum_form_advance]
+    if _wrench_feedback(scn):
+        from facility.base_integrator.wrench import wrench_impulse_into
+
+        out.append(wrench_impulse_into)
     if scn.arm.friction.model == "stribeck":
         from facility.friction import _friction_into
 
@@ -56,16 +60,10 @@ def _dispatchers(scn) -> list:
 
 
 def _contact_kernels(scn) -> list:
-    """(dispatcher, warm-up call) of issue 12's kernels this scenario runs: the wrench term of
-    the virtual base (wrench feedback), the target-relative reference, the facility's
-    handle pose of the virtual client."""
+    """(dispatcher, warm-up call) of issue 12's kernels this scenario runs: the target-relative
+    reference, the facility's client side (the handle pose, the flange wrench's mapping)."""
     out = []
-    z3, z6, q1 = np.zeros(3), np.zeros(6), np.array([1.0, 0.0, 0.0, 0.0])
-    if scn.plant == "facility" and scn.wrench_feedback:
-        from facility.base_integrator.wrench import wrench_impulse_into
-
-        out.append((wrench_impulse_into, lambda: wrench_impulse_into(z6, z3, z3.copy(), q1, 0.001, z6.copy(),
-                                                                    z6.copy(), False, z6.copy(), z3.copy(), 1.0)))
+    z3, z6 = np.zeros(3), np.zeros(6)
     if scn.trajectory.relative_to is not None:
         from controllers.relative_trajectory import compose_into
 
@@ -89,6 +87,11 @@ def _ft_sensor(scn) -> bool:
 def _virtual_client(scn) -> bool:
     """The facility renders a client: its virtual rigid body (facility/client/virtual.py) runs each cycle."""
     return scn.plant == "facility" and getattr(scn, "client", None) is not None
+
+
+def _wrench_feedback(scn) -> bool:
+    """The facility's virtual base integrates the wrist F/T wrench (eq. 1 with F_e) each cycle."""
+    return scn.plant == "facility" and bool(getattr(scn, "wrench_feedback", False))
 
 
 def _cache_missing(dispatchers) -> bool:
@@ -118,6 +121,12 @@ def _compile(scn) -> None:
     warn = np.zeros(4, dtype=np.int32)[::2]
     check_row(np.zeros(3), np.zeros(3), np.ones(3), np.zeros((0, 4), dtype=np.int64), np.zeros(0), np.zeros(0),
               warn, np.ones(len(warn), dtype=np.bool_), np.zeros(4))
+    if _wrench_feedback(scn):  # the virtual base's wrench term (facility.base_integrator.wrench)
+        from facility.base_integrator.wrench import wrench_impulse_into
+
+        z3 = np.zeros(3)
+        wrench_impulse_into(np.zeros(6), z3, z3, np.array([1.0, 0.0, 0.0, 0.0]), 0.001, np.zeros(6), np.zeros(6),
+                            False, np.zeros(6), np.zeros(3), 1.0)
     if scn.faults:
         from facility.faults.kernels import warm_up as warm_up_faults
 

@@ -15,15 +15,16 @@ and ``R`` client body -> inertial, body axes = the principal axes of ``ClientPar
 Integrators (``integrator=``), with h = dt_s and the wrench [F; tau] held over the step:
 
 ``"midpoint"`` (default). Translation: the exact solution for a held force,
-    x+ = x + h v + h^2 F / 2m,  v+ = v + h F / m  (no truncation error: exact for any
-    piecewise-constant wrench, order infinite in that sense, second order in h for a
-    wrench that varies smoothly and is sampled).
+    x+ = x + h v + h^2 F / 2m,  v+ = v + h F / m  (no truncation error: exact for the held
+    wrench it is given; how well a held sample stands for a force that varies within the
+    step is the sampling's error, not the integrator's).
     Rotation: the inertial angular momentum takes the impulse exactly, L+ = L + h tau;
     the attitude by the implicit midpoint rule on Euler's equations in body axes
     (Pi = I w_b, Pi' = Pi x w_b + tau_b, the gyroscopic term included) with the Cayley map
     as the Lie-group update, R+ = R cay(h w_m), w_m = I^-1 (Pi + Pi+) / 2, Pi+ = R+^T L+;
-    solved by fixed point on w_m (contraction ~ h|w| I_max/I_min: 2-4 iterations at the
-    client's rates). Quaternion update q+ = q (x) [1, h w_m / 2] / sqrt(1 + h^2|w_m|^2/4):
+    solved by fixed point on w_m to rounding (contraction factor ~ h|w| I_max / 2 I_min:
+    4 iterations at 3 deg/s, 7 at the schema's 10 rad/s; capped at 60, the count is in
+    ``last_step``). Quaternion update q+ = q (x) [1, h w_m / 2] / sqrt(1 + h^2|w_m|^2/4):
     a rotation, so the quaternion stays unit (renormalized against rounding only).
     Second order, symmetric (time-reversible). Torque-free it conserves L (hence |L|)
     and the kinetic energy exactly (both are quadratic invariants, which the implicit
@@ -44,7 +45,8 @@ the kinetic energy T = m|v|^2/2 + L . w / 2:
   excess exactly 0;
 * rotation, midpoint: with Pi+ - Pi = h(Pi_m x w_m + tau_b) the exact identity
   dT = (Pi+ - Pi) . w_m holds (T is quadratic in Pi), the gyroscopic term does no work,
-  and the torque the scheme applies in body axes is tau_b = (1 - h^/2 w_m) R^T tau (this is
+  and the torque the scheme applies in body axes is tau_b = (1 - (h/2) [w_m]x) R^T tau
+  ([.]x the cross-product matrix; this is
   what makes L+ = L + h tau exact), so dT = h tau . (R w_m) = tau . u with u the Cayley
   vector of the rendered rotation; its rotation vector is theta = 2 atan(|u|/2) u/|u|, so
   the excess is (tau . theta_hat)(2 tan(|theta|/2) - |theta|) ~ (tau . theta_hat)|theta|^3/12:
@@ -56,9 +58,10 @@ the kinetic energy T = m|v|^2/2 + L . w / 2:
 ``"passive"`` pays the rotational excess back when it is positive: after the midpoint step
 it scales L (and w) by sqrt(1 - e/T_rot), which removes exactly e from the kinetic energy,
 so the step's excess is min(e, 0) <= 0 (up to rounding); L then takes the impulse minus a
-relative O(h^3 |w|^2) amount, only on steps where the torque speeds the spin up. This is
+relative e / 2T_rot (third order in h), only on steps where the torque speeds the spin up. This is
 the T-RO paper's energy-based velocity correction applied to the one term the integrator
-still generates. ``last_step`` reports W, dT, the derived excess and what was removed.
+still generates. ``last_step`` reports W, dT, the derived excess and what was removed;
+``energy_since_reset`` their sums (for a run's energy budget: the integrator's share).
 
 Cost: one compiled call per step (facility/client/virtual_kernels.py), no allocation.
 """
@@ -74,7 +77,7 @@ from facility.client.virtual_kernels import (EULER, MIDPOINT, PASSIVE, STATE_SIZ
                                              set_state_into, step_into, wrench_to_com_into)
 from facility.errors import ModelError
 
-__all__ = ["VirtualClient", "INTEGRATORS", "StepEnergy", "wrench_to_com_into", "step_energy_excess_J"]
+__all__ = ["VirtualClient", "INTEGRATORS", "StepEnergy", "EnergyTotals", "wrench_to_com_into", "step_energy_excess_J"]
 
 INTEGRATORS = {"midpoint": MIDPOINT, "passive": PASSIVE, "euler": EULER}
 
@@ -94,8 +97,20 @@ class StepEnergy(NamedTuple):
 
     @property
     def observed_excess_J(self) -> float:
-        """dT - W of the step, as the states say (before any correction is subtracted: after it)."""
+        """dT - W of the step, as the states before and after it say (after the passive
+        correction, if any: derived_excess_J - removed_J, to rounding)."""
         return (self.dT_translation_J + self.dT_rotation_J) - (self.work_force_J + self.work_torque_J)
+
+
+class EnergyTotals(NamedTuple):
+    """Sums over the steps since ``reset`` [J]: the port work W of the held wrenches, the
+    derived excess (the energy the integrator generated beyond W, before any correction) and
+    the energy the passive correction removed. The kinetic energy since reset is
+    W + derived - removed (to rounding)."""
+
+    port_work_J: float
+    derived_excess_J: float
+    removed_J: float
 
 
 def _vec(name: str, value, n: int) -> np.ndarray:
@@ -169,6 +184,11 @@ class VirtualClient:
         """The energy figures of the last ``step`` (zeros after ``reset``)."""
         e = self._x[25:32]
         return StepEnergy(*(float(v) for v in e[:6]), int(e[6]))
+
+    @property
+    def energy_since_reset(self) -> EnergyTotals:
+        """Port work, derived excess and removed energy summed over the steps since ``reset`` [J]."""
+        return EnergyTotals(float(self._x[32]), float(self._x[33]), float(self._x[34]))
 
 
 def step_energy_excess_J(integrator: str, wrench_com_i, theta_i, *, dt_s: float = 0.0, mass_kg: float = 1.0,
