@@ -72,7 +72,7 @@ def _momentum_rows(s: dict, mom: dict) -> list[tuple[str, str]]:
     total = mom.get("total")
     if total is not None:
         label = "momentum change (servicer + client, external wrench)" if pushed else "momentum drift (servicer + client)"
-        return [(label, pair(total)), ("servicer momentum change (contact)", pair(mom))]
+        return [(label, pair(total)), ("servicer momentum change (by the client)", pair(mom))]
     if pushed:
         return [("momentum change (external wrench)", pair(mom))]
     return [("momentum drift", pair(mom))]

@@ -348,5 +348,5 @@ def test_final_table_says_drift_only_where_momentum_is_conserved():
     mom = summary["momentum"]
     assert summary["contact"]["first_contact_t_s"] is not None  # the probe touched the plate
     assert re.search(rf"^  momentum drift \(servicer \+ client\) +{re.escape(figures(mom['total']))}$", table, re.M), table
-    assert re.search(rf"^  servicer momentum change \(contact\) +{re.escape(figures(mom))}$", table, re.M), table
+    assert re.search(rf"^  servicer momentum change \(by the client\) +{re.escape(figures(mom))}$", table, re.M), table
     assert mom["total"]["max_linear_drift_Ns"] < 1e-3 * mom["max_linear_drift_Ns"]  # conserved; the servicer's is not
