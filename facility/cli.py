@@ -3,7 +3,8 @@
 Exit codes: 0 success (also a run interrupted with Ctrl-C: its trace is complete);
 1 a run ended abnormally (a fault) or a comparison exceeded its tolerance; 2 bad input
 (scenario file, arguments, run folder); 3 a safety stop (the supervisor stopped the
-run, or refused it before the start: summary.json "safety_stop" says which rule);
+run: summary.json "safety_stop" says which rule; or the feasibility check refused it
+before the start: one line says why and nothing is written);
 130 interrupted before any result; 141 the reader of the output closed the pipe
 (``facility compare A B | head``: the output was cut, quietly).
 """
@@ -213,6 +214,15 @@ def cmd_run(args) -> int:
         raise
     summary = _run_into(folder, scn, text, args, str(path), overrides)
     viewer = summary.pop("_viewer", None)  # web mode: still serving the finished run
+    if summary.get("safety_stop", {}).get("before_start"):
+        # Refused by the feasibility check before any cycle: one line says why, nothing is
+        # written (a sweep's case keeps its folder: facility.sweep.case records every case).
+        if viewer is not None:
+            viewer.close()
+        folder.discard()
+        summary.pop("_stage_ns", None)
+        print_summary(summary)
+        return EXIT_SAFETY
     try:
         folder.commit()  # the viewer has completed run.rrd: RunViewer.finish ran inside run_scenario
         summary.pop("_stage_ns", None)

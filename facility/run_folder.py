@@ -317,6 +317,13 @@ class RunFolder:
         finally:
             self._release()
 
+    def discard(self) -> None:
+        """Delete the partial folder whatever it holds (a run refused before its start: nothing is kept)."""
+        try:
+            shutil.rmtree(self.path, ignore_errors=True)
+        finally:
+            self._release()
+
     def abandon(self) -> Path | None:
         """After a failure: keep the partial folder if its journal holds rows or its trace is
         written (returns it, the crash record for ``facility recover``), else delete it

@@ -181,9 +181,7 @@ def test_a_client_kuka_base_out_of_reach_is_refused_before_the_run(tmp_path):
     assert "Traceback" not in proc.stderr + proc.stdout
     lines = [ln for ln in proc.stdout.splitlines() if "SAFETY STOP" in ln]
     assert len(lines) == 1 and "client KUKA" in lines[0] and "t=0.00 s" in lines[0] and "out of reach" in lines[0]
-    summary = json.loads((out / "summary.json").read_text())  # the refused run's folder says why
-    assert summary["steps"] == 0 and summary["safety_stop"]["rule"] == "kuka_feasibility"
-    assert pq.read_table(out / "trace.parquet").num_rows == 0  # no cycle ran
+    assert not out.exists() and not any(tmp_path.iterdir())  # refused before the start: nothing written
 
 
 def test_without_a_client_the_lab_has_no_second_robot():

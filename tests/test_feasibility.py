@@ -28,10 +28,18 @@ def test_joint_limit_is_refused_before_the_run(tmp_path):
     assert proc.returncode == 3, proc.stderr
     assert "Traceback" not in proc.stderr
     assert "feasibility check refused the run" in proc.stdout and "kuka_a1" in proc.stdout
-    summary = json.loads((out / "summary.json").read_text())  # the run folder says why
+    assert "[kuka_feasibility]" in proc.stdout
+    assert not out.exists() and not any(tmp_path.iterdir())  # refused before the start: nothing written
+
+
+def test_a_refused_case_of_the_api_says_why_in_its_summary(tmp_path):
+    # The API (and a sweep's case) keeps the record the CLI does not write: the rule and channel.
+    scn = load_scenario(HIL, {"facility.kuka_home_deg": [184.5, -80, 110, 0, -30, 0],
+                              "facility.initial_momentum": [0, 0, 0, 0, 0, 3]})
+    summary = run_scenario(scn, tmp_path / "api", handle_sigint=False)
     assert summary["status"] == "safety_stop" and summary["steps"] == 0
     assert summary["safety_stop"]["rule"] == "kuka_feasibility" and summary["safety_stop"]["channel"] == "kuka_a1"
-    assert pq.read_table(out / "trace.parquet").num_rows == 0  # no cycle ran
+    assert pq.read_table(tmp_path / "api" / "trace.parquet").num_rows == 0  # no cycle ran
 
 
 def test_paper_trajectory_is_feasible_and_prediction_matches_the_reference_motion():

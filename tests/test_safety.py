@@ -275,16 +275,14 @@ def test_a_simulator_reset_during_the_stop_cuts_it_short_and_says_so(tmp_path):
     assert_stop_trace_complete(summary, trace, out)
 
 
-def test_a_refused_run_writes_its_reason_and_exits_3(tmp_path):
+def test_a_refused_run_says_why_in_one_line_writes_nothing_and_exits_3(tmp_path):
     out = tmp_path / "refused"
     proc = subprocess.run([sys.executable, "-m", "facility.cli", "run", str(HIL_JT), "--viewer", "none", "--out", str(out),
                            "--set", "facility.initial_momentum=[30,0,0,0,0,0]"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 3, proc.stderr
     assert "Traceback" not in proc.stderr + proc.stdout
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "safety_stop" and summary["steps"] == 0
-    assert summary["safety_stop"]["rule"] == "kuka_feasibility" and summary["safety_stop"]["before_start"]
-    assert "SAFETY STOP" in proc.stdout and "kuka_feasibility" in proc.stdout
+    assert [ln for ln in proc.stdout.splitlines() if "SAFETY STOP" in ln and "kuka_feasibility" in ln]
+    assert not out.exists() and not any(tmp_path.iterdir())  # nothing written
 
 
 def test_a_safety_stop_exits_3_from_the_cli(tmp_path):
