@@ -60,6 +60,14 @@ def vector(n: int, positive: bool = False, nonneg: bool = False, at_most: float 
     return check
 
 
+def unit_quaternion(v):
+    """An after-validator: a quaternion of norm 1 (to 1e-6), else the one-line reason."""
+    norm = math.hypot(*v)  # no overflow warning for huge components
+    if abs(norm - 1.0) > 1e-6:
+        raise ValueError(f"expected a unit quaternion, norm is {norm:.6g}")
+    return v
+
+
 def is_rigid_body_inertia(principal) -> bool:
     """Whether three principal moments of inertia can belong to a rigid body: each at most
     the sum of the other two (the triangle inequality)."""

@@ -7,12 +7,11 @@ the reference plant's scene from ``ClientCfg.params()``.
 
 from __future__ import annotations
 
-import math
 
 from pydantic import Field, field_validator, model_validator
 
 from facility.client.model import GRASP_TARGETS
-from facility.validation import Strict, is_rigid_body_inertia
+from facility.validation import Strict, is_rigid_body_inertia, unit_quaternion
 from facility.validation import vector as _vec
 
 __all__ = ["ClientCfg", "ContactCfg", "GripperCfg"]
@@ -76,13 +75,7 @@ class ClientCfg(Strict):
     _f = field_validator("plate_pos_m", "handle_pos_m", mode="before")(_vec(3, at_most=5.0))
     _q = field_validator("quat_wxyz", mode="before")(_vec(4))
 
-    @field_validator("quat_wxyz")
-    @classmethod
-    def _unit(cls, v):
-        norm = math.hypot(*v)
-        if abs(norm - 1.0) > 1e-6:
-            raise ValueError(f"expected a unit quaternion, norm is {norm:.6g}")
-        return v
+    _unit = field_validator("quat_wxyz")(unit_quaternion)
 
     @field_validator("inertia_kgm2")
     @classmethod

@@ -19,7 +19,7 @@ import math
 
 from pydantic import Field, field_validator
 
-from facility.validation import Strict, is_rigid_body_inertia
+from facility.validation import Strict, is_rigid_body_inertia, unit_quaternion
 from facility.validation import vector as _vec
 
 __all__ = ["ClientRobotCfg", "MockupCfg"]
@@ -68,10 +68,4 @@ class ClientRobotCfg(Strict):
     _q = field_validator("mount_quat_wxyz", mode="before")(_vec(4))
     _h = field_validator("kuka_home_deg", mode="before")(_vec(6, at_most=3600.0))
 
-    @field_validator("mount_quat_wxyz")
-    @classmethod
-    def _unit(cls, v):
-        norm = math.hypot(*v)
-        if abs(norm - 1.0) > 1e-6:
-            raise ValueError(f"expected a unit quaternion, norm is {norm:.6g}")
-        return v
+    _unit = field_validator("mount_quat_wxyz")(unit_quaternion)

@@ -6,7 +6,6 @@ YAML side (line numbers, ``extends``, ``--set``) is facility/scenario/loader.py.
 
 from __future__ import annotations
 
-import math
 import os
 from typing import Literal
 
@@ -19,7 +18,7 @@ from facility.run_folder import SafeName
 from facility.safety.config import SafetyCfg
 from facility.scenario.controller import ControllerCfg
 from facility.tool.config import ToolCfg
-from facility.validation import Strict, is_rigid_body_inertia
+from facility.validation import Strict, is_rigid_body_inertia, unit_quaternion
 from facility.validation import vector as _vec
 
 __all__ = ["Scenario", "TRACE_ROW_BYTES"]
@@ -51,13 +50,7 @@ class MountCfg(Strict):
     _p = field_validator("pos_m", mode="before")(_vec(3, at_most=10.0))
     _q = field_validator("quat_wxyz", mode="before")(_vec(4))
 
-    @field_validator("quat_wxyz")
-    @classmethod
-    def _unit(cls, v):
-        norm = math.hypot(*v)  # no overflow warning for huge components
-        if abs(norm - 1.0) > 1e-6:
-            raise ValueError(f"expected a unit quaternion, norm is {norm:.6g}")
-        return v
+    _unit = field_validator("quat_wxyz")(unit_quaternion)
 
 
 class FrictionCfg(Strict):
