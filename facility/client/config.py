@@ -11,6 +11,7 @@ import math
 
 from pydantic import Field, field_validator, model_validator
 
+from facility.client.bumper_config import BumperCfg
 from facility.client.model import GRASP_TARGETS
 from facility.validation import Strict, is_rigid_body_inertia
 from facility.validation import vector as _vec
@@ -69,6 +70,7 @@ class ClientCfg(Strict):
     handle_pos_m: tuple[float, float, float] = Field((-0.628, 0.3, 0.0), description="centre of the grasp handle (site client_handle), client frame [m]")
     contact: ContactCfg = ContactCfg()
     gripper: GripperCfg | None = Field(None, description="a gripper that captures the client; null: none (contact only)")
+    bumper: BumperCfg | None = Field(None, description="a bumper fixed in the inertial frame that the client's contact point meets (docs/passivity.md); null: none")
 
     _i = field_validator("inertia_kgm2", mode="before")(_vec(3, positive=True, at_most=1e9))
     _p = field_validator("pos_m", mode="before")(_vec(3, at_most=50.0))

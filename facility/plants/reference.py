@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 
 from controllers.free_floating import ServicerState
+from facility.client.bumper import BUMPER_CHANNELS, Bumper
 from facility.client.capture import Gripper
 from facility.client.client_io import CLIENT_CHANNELS, ClientIO
 from facility.client.model import HANDLE_SITE, add_client
@@ -88,6 +89,7 @@ class ReferencePlant(MujocoPlant):
         self._rot = np.zeros(9)
         self.client = None
         self.gripper = None
+        self.bumper = None
         self.initial_momentum = None if initial_momentum is None or not np.any(initial_momentum) \
             else np.asarray(initial_momentum, float)
         if client is not None:
@@ -95,6 +97,8 @@ class ReferencePlant(MujocoPlant):
             self.client = ClientIO(m, m.site(LWR_PREFIX + TOOL_SITE).id, int(probe), dt_s)
             self._handle_site = m.site(HANDLE_SITE).id
             self._handle_vel = np.zeros(6)
+            if client.bumper is not None:
+                self.bumper = Bumper(m, client.bumper, dt_s)
         self.reset(q0_rad)
         if client is not None and client.gripper is not None:
             g = client.gripper
@@ -133,6 +137,8 @@ class ReferencePlant(MujocoPlant):
         mujoco.mj_forward(self.model, d)
         if self.gripper is not None:
             self.gripper.reopen(d)
+        if self.bumper is not None:
+            self.bumper.wrench[:] = 0.0
 
     # ----------------------------------------------------------------- stages
     def sense(self) -> Measurement:
@@ -143,6 +149,8 @@ class ReferencePlant(MujocoPlant):
             m, d = self.model, self.data
             mujoco.mj_forward(m, d)
             self.client.sample(m, d)
+            if self.bumper is not None:
+                self.bumper.sample(d)
             if self.gripper is not None:
                 self.gripper.update(m, d, d.time)
         meas = self.lwr.read(self.data, self.meas)
@@ -185,6 +193,11 @@ class ReferencePlant(MujocoPlant):
     def actuate(self, tau_cmd_Nm: np.ndarray) -> None:
         self.lwr.drive(self.data, tau_cmd_Nm, self.meas)
 
+    def step(self) -> None:
+        if self.bumper is not None:  # the wrench sampled in sense, held over this step
+            self.bumper.apply(self.data)
+        super().step()
+
     def handle_pose(self):
         """The client handle's pose and twist, inertial (p [m], R, v [m/s], w [rad/s]): what a
         camera and its filter would give the flight software (here the truth, of the state
@@ -199,7 +212,7 @@ class ReferencePlant(MujocoPlant):
         """With a client its columns (facility.client: contact_* there are the probe-plate
         contact); else, with a tool, contact_* (the applied tool wrench) and in_contact."""
         if self.client is not None:
-            return list(CLIENT_CHANNELS)
+            return list(CLIENT_CHANNELS) + (list(BUMPER_CHANNELS) if self.bumper is not None else [])
         if self._contact is not None:
             return [n for n in FT_CHANNELS if n.startswith("contact_")] + ["in_contact"]
         return []
@@ -207,6 +220,8 @@ class ReferencePlant(MujocoPlant):
     def record_extra(self, out: np.ndarray) -> None:
         if self.client is not None:
             self.client.record(self.data, self.gripper is not None and self.gripper.closed, out)
+            if self.bumper is not None:
+                self.bumper.record(out[len(CLIENT_CHANNELS):])
         elif self._contact is not None:
             out[:] = self._contact
 
@@ -215,7 +230,12 @@ class ReferencePlant(MujocoPlant):
             return {}
         from facility.client.metrics import contact_metrics
 
-        return {"contact": contact_metrics(trace, self.client, self.gripper)}
+        out = {"contact": contact_metrics(trace, self.client, self.gripper)}
+        if self.bumper is not None:
+            from facility.passivity.energy import truth_energy_block
+
+            out["energy"] = truth_energy_block(trace, self.client.mass_kg, self.client.inertia, self.bumper.normal)
+        return out
 
 
 GRASP_SITE = LWR_PREFIX + "gripper_grasp"
