@@ -247,6 +247,10 @@ def summarize(scn: Scenario, setup, trace: dict, res) -> dict:
                                                               scn.client.inertia_kgm2)
     if hasattr(plant, "summary_extra"):
         summary.update(plant.summary_extra(trace))
+    if plant.name == "facility" and "energy" not in summary:  # issue 13: the loop's delay, from the trace
+        from facility.passivity.energy import facility_energy_block
+
+        summary["energy"] = facility_energy_block(trace)
     if hasattr(plant, "warnings"):
         summary["mujoco_warnings"] = plant.warnings()
     if scn.faults:

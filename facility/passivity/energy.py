@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["port_work_J", "port_work_from_velocity_J", "client_kinetic_energy_J", "restitution",
-           "truth_energy_block", "emulation_energy_J", "contact_rows"]
+           "truth_energy_block", "emulation_energy_J", "contact_rows", "facility_energy_block"]
 
 
 def _cols(trace: dict, prefix: str, axes: str = "xyz") -> np.ndarray:
@@ -108,3 +108,14 @@ def emulation_energy_J(facility_energy: dict, truth_energy: dict) -> float | Non
     """Energy the facility created: its client's kinetic energy after the contact minus the truth's [J]."""
     a, b = facility_energy.get("kinetic_energy_out_J"), truth_energy.get("kinetic_energy_out_J")
     return None if a is None or b is None else float(a - b)
+
+
+def facility_energy_block(trace: dict) -> dict:
+    """summary.json ``energy`` of a facility run without a client port (no contact yet): the
+    identified loop delay only (facility.passivity.delay_id); the port keys are null."""
+    from facility.passivity.delay_id import identify_loop_delay
+
+    est = identify_loop_delay(trace)
+    return {"port_energy_min_J": None, "emulation_energy_J": None, "restitution": None,
+            "identified_loop_delay_s": None if est is None else est.tau_s,
+            "loop_delay_fit_rms_m": None if est is None else est.rms_m}
