@@ -109,7 +109,7 @@ def delayed_response(t_s, m: float, k: float, c: float, tau_s: float, v0_mps: fl
 def _let_go_time(m: float, k: float, c: float, tau_s: float) -> float:
     """t*: the first t > 0 where the body's own k x + c x' returns to 0 (bisection on the series)."""
     w = math.sqrt(k / m)
-    grid = np.linspace(1e-9, 4.0 * math.pi / w + 4.0 * tau_s, 2001)
+    grid = np.linspace(1e-9, 4.0 * math.pi / w + 4.0 * tau_s, 401)  # T / 50 apart: the first sign change is isolated
     x, v = delayed_response(grid, m, k, c, tau_s)
     g = k * x + c * v
     idx = np.flatnonzero((g[:-1] > 0) & (g[1:] <= 0))

@@ -1,0 +1,140 @@
+"""The bounce map (issue 13 item 5, orbit side): restitution vs loop delay, closed form, sampled loop, orbit truth.
+
+    python scripts/bounce_map.py --workers 2 --out runs/bounce_map
+
+1. Runs the sweep scenarios/sweeps/bounce_map.yaml (bounce_1d_sim over bumper stiffness
+   1e3 / 1e4 / 1e5 N/m x damping 0 / 100 / 400 N s/m on the reference plant: the orbit
+   truth's restitution of each case, at zero delay).
+2. For each (k, c): the delayed bounce's exact restitution vs the delay tau
+   (facility.passivity.analysis, the line), and the sampled 1 kHz delayed contact loop
+   (facility.passivity.loop: the F/T sample held, N cycles of transport delay, so
+   tau = (N + 1/2) ms), uncompensated and with the delay's passivity controller
+   (facility.passivity.observer): the points, off vs on.
+3. Writes bounce_map.json into --out, the figure to --plot (default docs/bounce_map.png)
+   and prints one markdown row per (k, c, N).
+
+The facility's own points (bounce_1d_hil, the client on the second KUKA) are not in this
+map yet: they need issue 12's facility client (docs/passivity.md, "Not done").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+SWEEP = REPO / "scenarios" / "sweeps" / "bounce_map.yaml"
+H_S = 1e-3
+V0_MPS = 0.05  # bounce_1d_sim's approach speed
+MASS_KG = 200.0  # bounce_1d_sim's client
+DELAY_STEPS = (0, 1, 4, 12, 24, 36, 48)
+
+
+def collect(rows: list[dict]) -> list[dict]:
+    from facility.passivity import analysis as an
+    from facility.passivity.loop import simulate_bounce
+
+    cells = []
+    for r in rows:
+        k, c = r["client.bumper.stiffness_N_per_m"], r["client.bumper.damping_Ns_per_m"]
+        e_truth_run = r.get("energy.restitution")
+        e0 = an.undelayed_restitution(MASS_KG, k, c)
+        tau_c = an.critical_delay(MASS_KG, k, c)[0] if c > 0 else 0.0
+        line_tau = np.linspace(0.0, 0.05, 41)
+        line_e = [an.delayed_restitution(MASS_KG, k, c, t) for t in line_tau]
+        pts = []
+        for n in DELAY_STEPS:
+            off = simulate_bounce(MASS_KG, k, c, V0_MPS, H_S, n)
+            on = simulate_bounce(MASS_KG, k, c, V0_MPS, H_S, n, compensate=True)
+            ke = lambda e: 0.5 * MASS_KG * V0_MPS ** 2 * (e * e - e0 * e0)  # noqa: E731  vs the truth
+            pts.append({"delay_steps": n, "tau_s": (n + 0.5) * H_S,
+                        "e_closed_form": an.delayed_restitution(MASS_KG, k, c, (n + 0.5) * H_S),
+                        "e_off": off.restitution, "e_on": on.restitution,
+                        "energy_created_off_J": ke(off.restitution), "energy_created_on_J": ke(on.restitution),
+                        "port_energy_min_off_J": off.port_energy_min_J, "port_energy_min_on_J": on.port_energy_min_J,
+                        "peak_force_off_N": off.peak_force_N, "peak_force_on_N": on.peak_force_N})
+        cells.append({"k_N_per_m": k, "c_Ns_per_m": c, "status": r["status"], "e_orbit_truth": e_truth_run,
+                      "e_closed_form_undelayed": e0, "critical_delay_s": tau_c,
+                      "line_tau_s": line_tau.tolist(), "line_e": line_e, "points": pts})
+    return cells
+
+
+def plot(cells: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ks = sorted({c["k_N_per_m"] for c in cells})
+    cs = sorted({c["c_Ns_per_m"] for c in cells})
+    colors = dict(zip(cs, ("tab:red", "tab:blue", "tab:green", "tab:purple")))
+    fig, axes = plt.subplots(1, len(ks), figsize=(5.0 * len(ks), 4.4), sharey=False)
+    for ax, k in zip(np.atleast_1d(axes), ks):
+        for cell in (c for c in cells if c["k_N_per_m"] == k):
+            col = colors[cell["c_Ns_per_m"]]
+            lab = f"c = {cell['c_Ns_per_m']:g} N s/m"
+            ax.plot(np.array(cell["line_tau_s"]) * 1e3, cell["line_e"], color=col, lw=1.4, label=lab + ": closed form")
+            tau = [p["tau_s"] * 1e3 for p in cell["points"]]
+            ax.plot(tau, [p["e_off"] for p in cell["points"]], "o", color=col, mfc="none", ms=6,
+                    label="sampled loop, off" if cell["c_Ns_per_m"] == cs[0] else None)
+            ax.plot(tau, [p["e_on"] for p in cell["points"]], "x", color=col, ms=7,
+                    label="sampled loop, passivity on" if cell["c_Ns_per_m"] == cs[0] else None)
+            if cell["e_orbit_truth"] is not None:
+                ax.plot([0.0], [cell["e_orbit_truth"]], "*", color="k", ms=11,
+                        label="orbit truth (bounce_1d_sim)" if cell["c_Ns_per_m"] == cs[0] else None)
+        ax.axhline(1.0, color="0.6", lw=0.8, ls=":")
+        ax.set_title(f"k = {k:.0e} N/m, m = {MASS_KG:g} kg")
+        ax.set_xlabel("loop delay tau [ms]")
+        ax.set_ylabel("restitution e (exit / entry speed)")
+        ax.set_ylim(0.0, min(3.0, max(max(c["line_e"]) for c in cells if c["k_N_per_m"] == k) * 1.05))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    fig.suptitle("Delayed bounce: closed form (lines), sampled 1 kHz loop off (o) and on (x), orbit truth (*)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="runs/bounce_map", help="sweep folder (default runs/bounce_map)")
+    p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p.add_argument("--plot", default=str(REPO / "docs" / "bounce_map.png"), help="figure path (PNG)")
+    args = p.parse_args(argv)
+
+    from facility.sweep.runner import run_sweep
+    from facility.sweep.spec import load_sweep
+
+    out = Path(args.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    result = run_sweep(load_sweep(SWEEP), out, workers=args.workers)
+    sweep_s = time.perf_counter() - t0
+    cells = collect(result.rows)
+    (out / "bounce_map.json").write_text(json.dumps({"h_s": H_S, "v0_mps": V0_MPS, "mass_kg": MASS_KG,
+                                                     "cells": cells}, indent=2) + "\n")
+    plot(cells, Path(args.plot))
+    print("| k [N/m] | c [N s/m] | e orbit truth | e closed form (tau = 0) | N [cycles] | tau [ms] | "
+          "e closed form | e loop off | e loop on | energy created off / on [mJ] |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for c in cells:
+        for q in c["points"]:
+            et = "-" if c["e_orbit_truth"] is None else f"{c['e_orbit_truth']:.6f}"
+            print(f"| {c['k_N_per_m']:.0e} | {c['c_Ns_per_m']:g} | {et} | {c['e_closed_form_undelayed']:.6f} | "
+                  f"{q['delay_steps']} | {q['tau_s'] * 1e3:.1f} | {q['e_closed_form']:.4f} | {q['e_off']:.4f} | "
+                  f"{q['e_on']:.4f} | {q['energy_created_off_J'] * 1e3:.3g} / {q['energy_created_on_J'] * 1e3:.3g} |")
+    n = len(result.rows)
+    print(f"sweep: {n} cases, {result.ran} run, {result.reused} reused, {sweep_s:.1f} s "
+          f"({60.0 * result.ran / sweep_s if result.ran else float('nan'):.1f} cases/min)")
+    print(f"wrote {out / 'bounce_map.json'} and {args.plot}")
+    return 0 if all(r["status"] == "ok" for r in result.rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
