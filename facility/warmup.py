@@ -81,6 +81,15 @@ def _compile(scn) -> None:
         from facility.friction import warm_up as warm_up_friction
 
         warm_up_friction()
+    _warm_up_bumper(scn)
+
+
+def _warm_up_bumper(scn) -> None:
+    """The bumper's kernel (facility.client.bumper), when the scenario has one (issue 13)."""
+    if getattr(scn, "client", None) is not None and scn.client.bumper is not None:
+        from facility.client.bumper import warm_up as warm_up_bumper
+
+        warm_up_bumper()
 
 
 def warm_up_for(scn, notify: Callable[[str], None] | None = None) -> bool:

@@ -114,3 +114,22 @@ def test_bad_bumper_is_one_line_exit_2(tmp_path, bad, field):
     p.write_text(text.replace("extends: paper_sim_jt.yaml", f"extends: {SCENARIO_DIR / 'paper_sim_jt.yaml'}"))
     r = cli("validate", str(p))
     assert_one_clear_line(r, "b.yaml:", "client.bumper." + field.split(":")[0])
+
+
+def test_bounce_run_compiles_nothing_after_the_warm_up():
+    """The bumper's kernel is compiled before the clock (facility/warmup.py), as test_warmup checks the paper runs."""
+    import json
+    import subprocess
+    import sys
+
+    from helpers import REPO
+    from test_warmup import _PROBE
+
+    proc = subprocess.run([sys.executable, "-c", _PROBE, str(BOUNCE)], cwd=REPO, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    sigs = json.loads(proc.stdout.strip().splitlines()[-1])
+    before, after = sigs["before"], sigs["after"]
+    grown = {k: v[len(before.get(k, [])):] for k, v in after.items() if len(v) > len(before.get(k, []))}
+    assert not grown, grown
+    assert after["facility.client.bumper.bumper_wrench_into"]

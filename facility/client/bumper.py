@@ -107,3 +107,10 @@ class Bumper:
         out[0:3] = self.wrench[:3]
         out[3:6] = self.point
         out[6] = self.penetration_m
+
+
+def warm_up() -> None:
+    """Compile ``bumper_wrench_into`` for the argument types the reference plant passes (MjData rows)."""
+    z3 = np.zeros(3)
+    bumper_wrench_into(z3, np.eye(3).ravel(), z3, z3, z3, z3, np.array([1.0, 0.0, 0.0]), 1.0, 0.0, 1e-3, 1.0,
+                       np.zeros(6), np.zeros(3))
