@@ -1,5 +1,5 @@
 # Issue 13, orbit truth: a bounce that can be solved on paper. The client (a free 200 kg
-# body) drifts along inertial -x into a bumper fixed in inertial space, 3 m from the
+# body) drifts along inertial -x into a bumper fixed in inertial space, 1.4 m from the
 # servicer, which holds its pose and takes no part. The bumper is a linear unilateral
 # spring-damper (facility/client/bumper.py); summary.json's energy.restitution is the
 # exit over entry normal speed (c = 0: 1 in orbit; with c: the closed form of
@@ -17,7 +17,7 @@ client:
   # m: issue 12's client (a small-satellite bus of the ESPA-plus class, docs/contact.md).
   mass_kg: 200.0
   inertia_kgm2: [40.0, 45.0, 35.0]
-  pos_m: [4.0, 0.0, 0.78]
+  pos_m: [2.0, 0.0, 0.78]
   # v0: 50 mm/s, the order of a docking or berthing contact speed (the lead's air-bearing
   # docking case approached at 20 mm/s; contact_hil_notes.md); slow enough for the KUKA.
   linvel_mps: [-0.05, 0.0, 0.0]
@@ -30,7 +30,7 @@ client:
     # c = 0 acceptance case). The map varies it.
     damping_Ns_per_m: 0.0
     # The face 10 mm in front of the plate's outer face (client x = -0.558 m), normal +x.
-    face_point_m: [3.432, 0.0, 0.78]
+    face_point_m: [1.432, 0.0, 0.78]
     normal: [1.0, 0.0, 0.0]
     contact_point_m: [-0.558, 0.0, 0.0]
 

@@ -7,8 +7,7 @@ Each cycle, from the state the row describes (t_k), the bumper's force on the cl
     f  = n max(0, k d + c d')          while d > 0, else 0 [N]
 
 with p_mid = p + v_p h / 2 the contact point predicted half a step ahead (and the damper's
-rate d' of the mid-step velocity, v_p + a h / 2 with the acceleration of the last step's
-force along n): the force is held
+rate d' of the mid-step velocity, with the normal acceleration of the last step): the force is held
 over the step (MuJoCo's ``xfrc_applied``), so evaluating it at the step's start would be a
 zero-order hold, half a step of delay, and even the orbit truth would gain energy
 (e ~ 1 + pi w h / 4: 1.8 % at k = 1e5 N/m on 200 kg; docs/passivity.md measures it). At the
@@ -29,7 +28,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from facility.client.model import CLIENT_BODY, CLIENT_FREE
+from facility.client.model import CLIENT_BODY
 
 __all__ = ["Bumper", "BUMPER_CHANNELS", "bumper_wrench_into"]
 
@@ -37,80 +36,113 @@ BUMPER_CHANNELS = [f"bumper_f{a}" for a in "xyz"] + [f"bumper_point_{a}" for a i
 
 
 @njit(cache=True)
-def bumper_wrench_into(com, R9, v_lin, w_body, r_c, p_face, n, k, c, h, inv_mass, wrench, point):
-    """The bumper's wrench on the body (world axes, about the COM) into ``wrench`` (6,), the
-    contact point into ``point`` (3,); returns the penetration of the predicted midpoint [m].
+def bumper_wrench_into(origin, R9, com, vel6, r_c, p_face, n, k, c, lead_s, accel_n, wrench, point, state):
+    """The bumper's wrench on the body (world axes, about its COM) into ``wrench`` (6,), the contact
+    point into ``point`` (3,), [penetration of the predicted point [m], normal rate [m/s]] into ``state``.
 
-    com: body COM (= body frame origin) [m]; R9: MuJoCo's row-major rotation (9,); v_lin:
-    COM velocity, world [m/s]; w_body: angular velocity, body axes [rad/s]; r_c: contact
-    point, body frame [m]; p_face, n: the face's point and unit normal; k [N/m], c [N s/m]; h [s].
+    origin: body frame origin [m]; R9: MuJoCo's row-major body rotation (9,); com: the body's
+    COM (xipos) [m]; vel6: mj_objectVelocity of the body frame, world axes [w (3), v (3)];
+    r_c: contact point, body frame [m]; p_face, n: the face's point and unit normal (world);
+    k [N/m], c [N s/m]; lead_s: how far ahead of the state the force is evaluated [s];
+    accel_n: the contact point's normal acceleration [m/s^2] (for the damper's rate).
     """
     r = np.empty(3)
-    w = np.empty(3)
     for i in range(3):
         r[i] = R9[3 * i] * r_c[0] + R9[3 * i + 1] * r_c[1] + R9[3 * i + 2] * r_c[2]
-        w[i] = R9[3 * i] * w_body[0] + R9[3 * i + 1] * w_body[1] + R9[3 * i + 2] * w_body[2]
-    vp0 = v_lin[0] + w[1] * r[2] - w[2] * r[1]
-    vp1 = v_lin[1] + w[2] * r[0] - w[0] * r[2]
-    vp2 = v_lin[2] + w[0] * r[1] - w[1] * r[0]
-    point[0] = com[0] + r[0]
-    point[1] = com[1] + r[1]
-    point[2] = com[2] + r[2]
-    d = ((p_face[0] - point[0] - 0.5 * h * vp0) * n[0] + (p_face[1] - point[1] - 0.5 * h * vp1) * n[1]
-         + (p_face[2] - point[2] - 0.5 * h * vp2) * n[2])
-    fn_prev = wrench[0] * n[0] + wrench[1] * n[1] + wrench[2] * n[2]
-    dd = -(vp0 * n[0] + vp1 * n[1] + vp2 * n[2]) - 0.5 * h * inv_mass * fn_prev
+    vp0 = vel6[3] + vel6[1] * r[2] - vel6[2] * r[1]
+    vp1 = vel6[4] + vel6[2] * r[0] - vel6[0] * r[2]
+    vp2 = vel6[5] + vel6[0] * r[1] - vel6[1] * r[0]
+    for i in range(3):
+        point[i] = origin[i] + r[i]
+    d = ((p_face[0] - point[0] - lead_s * vp0) * n[0] + (p_face[1] - point[1] - lead_s * vp1) * n[1]
+         + (p_face[2] - point[2] - lead_s * vp2) * n[2])
+    vn = vp0 * n[0] + vp1 * n[1] + vp2 * n[2]
+    dd = -vn - lead_s * accel_n
     p = k * d + c * dd
     f = p if (d > 0.0 and p > 0.0) else 0.0
     for i in range(3):
         wrench[i] = f * n[i]
-    wrench[3] = r[1] * wrench[2] - r[2] * wrench[1]
-    wrench[4] = r[2] * wrench[0] - r[0] * wrench[2]
-    wrench[5] = r[0] * wrench[1] - r[1] * wrench[0]
-    return d
+    l0, l1, l2 = point[0] - com[0], point[1] - com[1], point[2] - com[2]
+    wrench[3] = l1 * wrench[2] - l2 * wrench[1]
+    wrench[4] = l2 * wrench[0] - l0 * wrench[2]
+    wrench[5] = l0 * wrench[1] - l1 * wrench[0]
+    state[0] = d
+    state[1] = vn
 
 
 class Bumper:
-    """The bumper of a ``client.bumper`` block in a compiled scene with the client (preallocated).
+    """The bumper of a ``client.bumper`` block in a compiled scene with the client body (preallocated).
 
     Args:
         model: the scene. cfg: facility.client.bumper_config.BumperCfg. dt_s: the step [s].
+        T_world_inertial: (R (3, 3), p (3,)) mapping the block's inertial-frame face into the
+            scene's world (the lab: T_lab_inertial); None: the world is the inertial frame.
+        stale_steps: how many steps old the kinematics in ``data`` are when ``sample`` runs
+            (0 after an mj_forward of the current state, as the reference plant's sense;
+            1 in the facility's lab, whose sense reads the forward pass of the last mj_step).
+            The force is evaluated at the middle of the step it is held over: lead
+            (stale_steps + 1/2) dt.
     """
 
-    def __init__(self, model: mujoco.MjModel, cfg, dt_s: float) -> None:
+    def __init__(self, model: mujoco.MjModel, cfg, dt_s: float, T_world_inertial=None, stale_steps: int = 0) -> None:
         self.body = model.body(CLIENT_BODY).id
-        jnt = model.joint(CLIENT_FREE).id
-        self.vadr = int(model.jnt_dofadr[jnt])
         self.k = float(cfg.stiffness_N_per_m)
         self.c = float(cfg.damping_Ns_per_m)
         self.h = float(dt_s)
-        self.inv_mass = 1.0 / float(model.body_mass[self.body])
-        self.p_face = np.asarray(cfg.face_point_m, float)
-        self.normal = np.asarray(cfg.normal, float)
+        self.lead_s = (stale_steps + 0.5) * self.h
+        p, n = np.asarray(cfg.face_point_m, float), np.asarray(cfg.normal, float)
+        if T_world_inertial is not None:
+            R, t = T_world_inertial
+            p, n = R @ p + t, R @ n
+        self.p_face = np.ascontiguousarray(p)
+        self.normal = np.ascontiguousarray(n)
         self.r_c = np.asarray(cfg.contact_point_m, float)
         self.wrench = np.zeros(6)
         self.point = np.zeros(3)
-        self.penetration_m = 0.0
+        self.state = np.zeros(2)  # penetration [m], normal rate [m/s]
+        self._vel6 = np.zeros(6)
+        self._vn_prev = None
 
-    def sample(self, d: mujoco.MjData) -> None:
-        """The wrench of the step that starts at the state of ``d`` (positions and velocities)."""
-        va = self.vadr
-        self.penetration_m = bumper_wrench_into(d.xpos[self.body], d.xmat[self.body], d.qvel[va:va + 3],
-                                                d.qvel[va + 3:va + 6], self.r_c, self.p_face, self.normal,
-                                                self.k, self.c, self.h, self.inv_mass, self.wrench, self.point)
+    def reset(self) -> None:
+        self.wrench[:] = 0.0
+        self.state[:] = 0.0
+        self._vn_prev = None
+
+    @property
+    def penetration_m(self) -> float:
+        return float(self.state[0])
+
+    def sample(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        """The wrench of the step to come, from the kinematics in ``d`` (positions and cvel)."""
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, self.body, self._vel6, 0)
+        b = self.body
+        vn_prev = self._vn_prev
+        accel = 0.0
+        if vn_prev is not None:
+            # the body origin's normal acceleration (the lever's rotation neglected: second order in the damper's rate)
+            vn_now = float(self.normal @ self._vel6[3:])
+            accel = (vn_now - vn_prev) / self.h
+        bumper_wrench_into(d.xpos[b], d.xmat[b], d.xipos[b], self._vel6, self.r_c, self.p_face, self.normal,
+                           self.k, self.c, self.lead_s, accel, self.wrench, self.point, self.state)
+        self._vn_prev = float(self.normal @ self._vel6[3:])
 
     def apply(self, d: mujoco.MjData) -> None:
-        """Hold the sampled wrench over the next step (the client's row of ``xfrc_applied``)."""
+        """Hold the sampled wrench over the next step (the client body's row of ``xfrc_applied``)."""
         d.xfrc_applied[self.body] = self.wrench
 
-    def record(self, out: np.ndarray) -> None:
-        out[0:3] = self.wrench[:3]
-        out[3:6] = self.point
-        out[6] = self.penetration_m
+    def record(self, out: np.ndarray, R_inertial_world=None, p_inertial_world=None) -> None:
+        """BUMPER_CHANNELS, in the inertial frame (rotated from the scene's world if given)."""
+        if R_inertial_world is None:
+            out[0:3] = self.wrench[:3]
+            out[3:6] = self.point
+        else:
+            out[0:3] = R_inertial_world @ self.wrench[:3]
+            out[3:6] = R_inertial_world @ self.point + p_inertial_world
+        out[6] = self.state[0]
 
 
 def warm_up() -> None:
-    """Compile ``bumper_wrench_into`` for the argument types the reference plant passes (MjData rows)."""
+    """Compile ``bumper_wrench_into`` for the argument types the plants pass (MjData rows)."""
     z3 = np.zeros(3)
-    bumper_wrench_into(z3, np.eye(3).ravel(), z3, z3, z3, z3, np.array([1.0, 0.0, 0.0]), 1.0, 0.0, 1e-3, 1.0,
-                       np.zeros(6), np.zeros(3))
+    bumper_wrench_into(z3, np.eye(3).ravel(), z3, np.zeros(6), z3, z3, np.array([1.0, 0.0, 0.0]), 1.0, 0.0, 1e-3,
+                       0.0, np.zeros(6), np.zeros(3), np.zeros(2))

@@ -80,16 +80,19 @@ def identify_delay(t_s: np.ndarray, source: np.ndarray, delayed: np.ndarray, max
     return DelayEstimate(float(tau), float(np.sqrt(_cost(t, x, y, sel, tau) / sel.sum())), int(sel.sum()))
 
 
-def identify_loop_delay(trace: dict, max_delay_s: float = 0.1, min_speed_mps: float = 1e-5) -> DelayEstimate | None:
+def identify_loop_delay(trace: dict, max_delay_s: float = 0.1, min_speed_mps: float = 1e-5,
+                        virtual: str = "base_pos_", rendered: str = "lab_base_pos_") -> DelayEstimate | None:
     """The facility's loop delay from a facility trace: the rendered base (``lab_base_pos_*``)
     against the virtual one (``base_pos_*``), on the rows where the virtual base moves faster
     than ``min_speed_mps`` (default 0.01 mm/s: where a delay shows above the IK's residual).
-    None for a trace without the lab columns (the reference plant) or without motion."""
-    if "lab_base_pos_x" not in trace or len(trace["t_s"]) < 3:
+    None for a trace without the lab columns (the reference plant) or without motion.
+    ``virtual="client_pos_", rendered="lab_client_pos_"``: the client's loop (virtual client
+    against the pose its KUKA gave the mockup)."""
+    if f"{rendered}x" not in trace or len(trace["t_s"]) < 3:
         return None
     t = np.asarray(trace["t_s"], float)
-    src = np.column_stack([trace[f"base_pos_{a}"] for a in "xyz"])
-    dst = np.column_stack([trace[f"lab_base_pos_{a}"] for a in "xyz"])
+    src = np.column_stack([trace[f"{virtual}{a}"] for a in "xyz"])
+    dst = np.column_stack([trace[f"{rendered}{a}"] for a in "xyz"])
     speed = np.linalg.norm(np.gradient(src, t, axis=0), axis=1)
     moving = speed > min_speed_mps
     if moving.sum() < 10:

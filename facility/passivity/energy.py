@@ -25,7 +25,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["port_work_J", "port_work_from_velocity_J", "client_kinetic_energy_J", "restitution",
-           "truth_energy_block", "emulation_energy_J", "contact_rows", "facility_energy_block"]
+           "truth_energy_block", "emulation_energy_J", "contact_rows", "facility_energy_block",
+           "facility_bounce_energy_block"]
 
 
 def _cols(trace: dict, prefix: str, axes: str = "xyz") -> np.ndarray:
@@ -119,3 +120,39 @@ def facility_energy_block(trace: dict) -> dict:
     return {"port_energy_min_J": None, "emulation_energy_J": None, "restitution": None,
             "identified_loop_delay_s": None if est is None else est.tau_s,
             "loop_delay_fit_rms_m": None if est is None else est.rms_m}
+
+
+def facility_bounce_energy_block(trace: dict, mass_kg: float, inertia_kgm2, normal_inertial) -> dict:
+    """summary.json ``energy`` of a facility run with the bumper in the lab (bounce_1d_hil).
+
+    ``restitution``: the *virtual* client's exit over entry normal speed (``client_linvel_*``,
+    what the facility renders the orbit from). ``port_energy_min_J``: the emulation two-port's
+    smallest E(k) = sum F_bar.(dp_rendered) - sum F.(dp_commanded) (facility.passivity.observer,
+    computed here from the trace: F the bumper's force on the mockup, inertial, F_bar its
+    trapezoid over the rendered interval, p_rendered the mockup's contact point, p_commanded
+    the virtual client's COM); the series is ``port_energy_J``-like but offline.
+    ``emulation_energy_J``: the observer's estimate of the energy the loop created, -E at the
+    end (the truth's is known only to a caller with the orbit run: ``emulation_energy_J``).
+    """
+    from facility.passivity.delay_id import identify_loop_delay
+
+    # The client's loop: the virtual client against the pose its KUKA gave the mockup, over the
+    # whole run (before the contact the drift is a ramp, whose delay a constant offset hides:
+    # the bounce's reversal is what identifies it).
+    est = identify_loop_delay(trace, virtual="client_pos_", rendered="lab_client_pos_", max_delay_s=0.06)
+    out = {"port_energy_min_J": None, "emulation_energy_J": None, "restitution": restitution(trace, normal_inertial),
+           "identified_loop_delay_s": None if est is None else est.tau_s}
+    if len(trace["t_s"]) < 3:
+        return out
+    F = _cols(trace, "bumper_f")
+    p_r = _cols(trace, "bumper_point_")
+    p_c = _cols(trace, "client_pos_")
+    F_bar = 0.5 * (F[:-1] + F[1:])
+    E = np.concatenate([[0.0], np.cumsum(np.einsum("ij,ij->i", F_bar, np.diff(p_r, axis=0))
+                                         - np.einsum("ij,ij->i", F[:-1], np.diff(p_c, axis=0)))])
+    ke = client_kinetic_energy_J(trace, mass_kg, inertia_kgm2)
+    out.update({"port_energy_min_J": float(E.min()), "emulation_energy_J": float(-E[-1]),
+                "kinetic_energy_in_J": float(ke[0]), "kinetic_energy_out_J": float(ke[-1]),
+                "peak_force_N": float(np.linalg.norm(F, axis=1).max()),
+                "energy_estimate": "observer (-E at the end); facility minus truth needs the orbit run"})
+    return out

@@ -120,11 +120,18 @@ class FacilityPlant(MujocoPlant):
         self._state: ServicerState | None = None
         self._flange_pos = self.kuka.flange_pos
         self.client = None
+        self.bumper = None
         if client is not None:
             from facility.client_robot.rig import ClientSide
 
             self.client = ClientSide(m, self.data, client, cfg.client_robot, cfg, dt_s)
         self.reset(q0_rad)
+        if client is not None and client.bumper is not None:  # issue 13: the bumper fixed in the lab
+            from facility.client.bumper import Bumper
+
+            # Its face is given in the inertial frame; T_lab_inertial is fixed, so it stands still in the lab.
+            self.bumper = Bumper(m, client.bumper, dt_s, (self.T_lab_inertial.rotation, self.T_lab_inertial.translation),
+                                 stale_steps=1)
         # Fault injection (facility.faults): None without runtime faults, and every hook is skipped.
         tool_site = m.site(LWR_PREFIX + TOOL_SITE).id
         # The tool wrench acts on the tool body if there is one, so the F/T sensor feels it.
@@ -160,6 +167,8 @@ class FacilityPlant(MujocoPlant):
     def reset(self, q0_rad: np.ndarray) -> None:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
+        if getattr(self, "bumper", None) is not None:
+            self.bumper.reset()
         self.kuka.place(d)
         self.lwr.place(d, q0_rad)
         self.kuka.servo_gains(m, d)
@@ -238,6 +247,8 @@ class FacilityPlant(MujocoPlant):
                     self._wrench_i)
         if self.client is not None:  # the client KUKA, its flange F/T sensor, the mockup's pose
             self.client.sense(self.model, d)
+        if self.bumper is not None:  # after every reading: the lab's contact of the step to come
+            self.bumper.sample(self.model, d)
         return meas
 
     def base_state(self, meas: Measurement, t_s: float) -> ServicerState:
@@ -278,6 +289,11 @@ class FacilityPlant(MujocoPlant):
             raise ModelError("trajectory.relative_to needs a client (the scenario's client: block)")
         return self.client.handle_pose()
 
+    def step(self) -> None:
+        if self.bumper is not None:  # the bumper's wrench on the mockup, held over this step
+            self.bumper.apply(self.data)
+        super().step()
+
     def _servicer_flange_target(self) -> pin.SE3:
         return self.flange_target(self._state)
 
@@ -287,7 +303,8 @@ class FacilityPlant(MujocoPlant):
                 + [f"lab_base_pos_{a}" for a in "xyz"] + [f"lab_base_quat_{a}" for a in "wxyz"]
                 + [f"kuka_qd_{i}" for i in range(1, 7)] + [f"kuka_flange_pos_{a}" for a in "xyz"]
                 + [f"tau_joint_cmd_{i}" for i in range(1, 8)] + (list(FT_CHANNELS) if self.ft is not None else [])
-                + (list(CLIENT_FACILITY_CHANNELS) if self.client is not None else []))
+                + (list(CLIENT_FACILITY_CHANNELS) if self.client is not None else [])
+                + (list(_bumper_channels()) if self.bumper is not None else []))
 
     def lab_base_in_inertial(self) -> pin.SE3:
         """The satellite pose implied by where the KUKA physically put the LWR base."""
@@ -303,10 +320,15 @@ class FacilityPlant(MujocoPlant):
         out[19:25] = self.kuka_qd
         out[25:28] = self._flange_pos
         out[28:35] = self._tau_d  # controller + gravity compensation: what the joint is asked for
+        c = 35
         if self.ft is not None:
             self.ft.record(out[35:35 + len(FT_CHANNELS)])
+            c += len(FT_CHANNELS)
         if self.client is not None:
-            self.client.record(out[35 + len(FT_CHANNELS):])
+            self.client.record(out[c:c + len(CLIENT_FACILITY_CHANNELS)])
+            c += len(CLIENT_FACILITY_CHANNELS)
+        if self.bumper is not None:
+            self.bumper.record(out[c:], self._R_il, self._p_il)
 
     def summary_extra(self, trace: dict) -> dict:
         from facility.summary import emulation_metrics
@@ -319,5 +341,16 @@ class FacilityPlant(MujocoPlant):
             from facility.client_robot.metrics import client_summary
 
             client_summary(trace, self.client, out)
+        if self.bumper is not None:
+            from facility.passivity.energy import facility_bounce_energy_block
+
+            out["energy"] = facility_bounce_energy_block(trace, self.client.mass_kg, self.client.params.inertia_kgm2,
+                                                         self._R_il @ self.bumper.normal)
         return out
 
+
+
+def _bumper_channels():
+    from facility.client.bumper import BUMPER_CHANNELS
+
+    return BUMPER_CHANNELS

@@ -138,7 +138,7 @@ class ReferencePlant(MujocoPlant):
         if self.gripper is not None:
             self.gripper.reopen(d)
         if self.bumper is not None:
-            self.bumper.wrench[:] = 0.0
+            self.bumper.reset()
 
     # ----------------------------------------------------------------- stages
     def sense(self) -> Measurement:
@@ -150,7 +150,7 @@ class ReferencePlant(MujocoPlant):
             mujoco.mj_forward(m, d)
             self.client.sample(m, d)
             if self.bumper is not None:
-                self.bumper.sample(d)
+                self.bumper.sample(m, d)
             if self.gripper is not None:
                 self.gripper.update(m, d, d.time)
         meas = self.lwr.read(self.data, self.meas)
