@@ -171,8 +171,15 @@ def warm_up_for(scn, notify: Callable[[str], None] | None = None) -> bool:
 
 
 def _warm_up_bumper(scn) -> None:
-    """The bumper's kernel (facility.client.bumper), when the scenario has one (issue 13)."""
-    if getattr(scn, "client", None) is not None and scn.client.bumper is not None:
+    """Issue 13's kernels: the bumper's (facility.client.bumper) when the scenario has one, the
+    client port's passivity observer (facility.passivity.observer) when facility.passivity asks for it."""
+    client = getattr(scn, "client", None)
+    if client is not None and client.bumper is not None:
         from facility.client.bumper import warm_up as warm_up_bumper
 
         warm_up_bumper()
+    pas = getattr(scn.facility, "passivity", None) if scn.plant == "facility" else None
+    if client is not None and pas is not None and (pas.observe or pas.delay):
+        from facility.passivity.observer import warm_up as warm_up_observer
+
+        warm_up_observer()

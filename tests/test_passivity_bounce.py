@@ -19,6 +19,7 @@ from facility.scenario import load_scenario
 from facility.trace import read_trace
 
 BOUNCE = SCENARIO_DIR / "bounce_1d_sim.yaml"
+HIL = SCENARIO_DIR / "bounce_1d_hil.yaml"
 
 
 def _run(tmp_path, overrides):
@@ -116,8 +117,10 @@ def test_bad_bumper_is_one_line_exit_2(tmp_path, bad, field):
     assert_one_clear_line(r, "b.yaml:", "client.bumper." + field.split(":")[0])
 
 
-def test_bounce_run_compiles_nothing_after_the_warm_up():
-    """The bumper's kernel is compiled before the clock (facility/warmup.py), as test_warmup checks the paper runs."""
+@pytest.mark.parametrize("name,kernel", [("bounce_1d_sim", "facility.client.bumper.bumper_wrench_into"),
+                                         ("bounce_1d_hil_passive", "facility.passivity.observer.delay_pc_step")])
+def test_bounce_run_compiles_nothing_after_the_warm_up(tmp_path, name, kernel):
+    """Issue 13's kernels compile before the clock (facility/warmup.py), as test_warmup checks the paper runs."""
     import json
     import subprocess
     import sys
@@ -125,17 +128,19 @@ def test_bounce_run_compiles_nothing_after_the_warm_up():
     from helpers import REPO
     from test_warmup import _PROBE
 
-    proc = subprocess.run([sys.executable, "-c", _PROBE, str(BOUNCE)], cwd=REPO, capture_output=True, text=True,
+    path = BOUNCE
+    if name == "bounce_1d_hil_passive":
+        path = tmp_path / "b.yaml"
+        path.write_text(f"extends: {HIL}\nfacility: {{passivity: {{delay: true}}}}\n")
+    proc = subprocess.run([sys.executable, "-c", _PROBE, str(path)], cwd=REPO, capture_output=True, text=True,
                           timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     sigs = json.loads(proc.stdout.strip().splitlines()[-1])
     before, after = sigs["before"], sigs["after"]
     grown = {k: v[len(before.get(k, [])):] for k, v in after.items() if len(v) > len(before.get(k, []))}
     assert not grown, grown
-    assert after["facility.client.bumper.bumper_wrench_into"]
+    assert after[kernel]
 
-
-HIL = SCENARIO_DIR / "bounce_1d_hil.yaml"
 
 
 @pytest.mark.parametrize("period,delay", [(1, 0), (4, 0), (12, 0)])

@@ -85,7 +85,13 @@ class ClientSide:
         I_s = R @ np.diag(mockup_inertia(robot_cfg, self.params)) @ R.T
         self.ft = FTSensor(m, CLIENT_FT_SITE, CLIENT_BODY, CLIENT_FT_FORCE, CLIENT_FT_TORQUE, mk.mass_kg, com_s, I_s)
         self._p_s_com = np.asarray(robot_cfg.mount_pos_m, float).copy()  # client COM (frame origin) in sensor axes
-        self.virtual = VirtualClient(self.params, dt_s)
+        pas = getattr(facility_cfg, "passivity", None)
+        self.virtual = VirtualClient(self.params, dt_s,
+                                     integrator="passive" if pas is not None and pas.integrator else "midpoint")
+        # issue 13: the delay's passivity observer/controller at this F/T port (None: off)
+        from facility.passivity.port import make_client_port
+
+        self.passivity = make_client_port(pas, self.params.mass_kg, dt_s)
         self.mass_kg = self.params.mass_kg
         self._handle_c = np.asarray(self.params.handle_pos_m, float)
         self.gripper = None
@@ -157,6 +163,8 @@ class ClientSide:
                            np.asarray(c.linvel_mps, float), np.asarray(c.angvel_radps, float))
         self.contact_impulse_Ns[:] = 0.0
         self._k = 0
+        if self.passivity is not None:
+            self.passivity.reset()
         # Views into d's buffers (they stay put for d's lifetime).
         self._d_xpos, self._d_xmat = d.xpos[self.body], d.xmat[self.body]
         self._d_site_mat = d.site_xmat[self.ft.site]
@@ -185,6 +193,8 @@ class ClientSide:
             # sensor origin from the mount, the wrench about the COM (wrench_to_com_into).
             flange_wrench_to_com_into(self._R_il, self._d_site_mat, self._p_s_com, self.ft.compensated, self.dt_s,
                                       self._R_is, self._r_i, self.wrench_com_i, self.contact_impulse_Ns)
+            if self.passivity is not None:  # adds the damping force to wrench_com_i[:3]
+                self.passivity.step(self.wrench_com_i, self.virtual.linvel_mps, self.lab_pos)
             self.virtual.step(self.wrench_com_i)
         self._k += 1
         if self.gripper is not None:

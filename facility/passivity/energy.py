@@ -130,7 +130,8 @@ def facility_bounce_energy_block(trace: dict, mass_kg: float, inertia_kgm2, norm
     smallest E(k) = sum F_bar.(dp_rendered) - sum F.(dp_commanded) (facility.passivity.observer,
     computed here from the trace: F the bumper's force on the mockup, inertial, F_bar its
     trapezoid over the rendered interval, p_rendered the mockup's contact point, p_commanded
-    the virtual client's COM); the series is ``port_energy_J``-like but offline.
+    the virtual client's COM), offline; with the port's observer on (facility.passivity) its
+    recorded ``port_energy_J`` instead (the controller's force included).
     ``emulation_energy_J``: the observer's estimate of the energy the loop created, -E at the
     end (the truth's is known only to a caller with the orbit run: ``emulation_energy_J``).
     """
@@ -150,6 +151,8 @@ def facility_bounce_energy_block(trace: dict, mass_kg: float, inertia_kgm2, norm
     F_bar = 0.5 * (F[:-1] + F[1:])
     E = np.concatenate([[0.0], np.cumsum(np.einsum("ij,ij->i", F_bar, np.diff(p_r, axis=0))
                                          - np.einsum("ij,ij->i", F[:-1], np.diff(p_c, axis=0)))])
+    if "port_energy_J" in trace:  # the observer ran (facility.passivity): its own E, controller included
+        E = np.asarray(trace["port_energy_J"], float)
     ke = client_kinetic_energy_J(trace, mass_kg, inertia_kgm2)
     out.update({"port_energy_min_J": float(E.min()), "emulation_energy_J": float(-E[-1]),
                 "kinetic_energy_in_J": float(ke[0]), "kinetic_energy_out_J": float(ke[-1]),

@@ -43,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["DelayPassivity", "ConductancePassivity", "delay_pc_step", "conductance_pc_step"]
+__all__ = ["DelayPassivity", "ConductancePassivity", "delay_pc_step", "conductance_pc_step", "warm_up"]
 
 ALPHA_MAX_NS_PER_M = 2.0 * (1e5 * 200.0) ** 0.5  # critical damping, k = 1e5 N/m on 200 kg (the map's stiffest)
 V_FLOOR_MPS = 1e-5  # below what the KUKA renders measurably (0.01 mm per s): docs/passivity.md
@@ -183,3 +183,10 @@ class ConductancePassivity:
         conductance_pc_step(self.energy_J, self.beta, power_W, F, self.dt_s, self.beta_max, self.f_floor_N,
                             self.active)
         return self.beta
+
+
+def warm_up() -> None:
+    """Compile both kernels for the argument types the plants pass (float64 arrays, floats, int)."""
+    z = np.zeros(3)
+    delay_pc_step(z.copy(), z.copy(), z.copy(), z, z, z, 1e-6, 1e-3, 1.0, 1e-5, 1)
+    conductance_pc_step(z.copy(), z.copy(), z, z, 1e-3, 1.0, 0.0, 1)

@@ -28,7 +28,7 @@ import pinocchio as pin
 
 from controllers.free_floating import ServicerState, quat_wxyz_to_matrix
 from facility.base_integrator import VirtualBaseIntegrator
-from facility.errors import ModelError
+from facility.errors import ModelError, SafetyStop
 from facility.faults.injector import make_injector
 from facility.gravity_comp import GravityCompensation
 from facility.kuka_ik.rig import KukaRig, se3 as _se3
@@ -132,6 +132,8 @@ class FacilityPlant(MujocoPlant):
             # Its face is given in the inertial frame; T_lab_inertial is fixed, so it stands still in the lab.
             self.bumper = Bumper(m, client.bumper, dt_s, (self.T_lab_inertial.rotation, self.T_lab_inertial.translation),
                                  stale_steps=1)
+        self._port = None if self.client is None else self.client.passivity  # issue 13: the client F/T port
+        self._energy_rule_armed = True
         # Fault injection (facility.faults): None without runtime faults, and every hook is skipped.
         tool_site = m.site(LWR_PREFIX + TOOL_SITE).id
         # The tool wrench acts on the tool body if there is one, so the F/T sensor feels it.
@@ -276,11 +278,14 @@ class FacilityPlant(MujocoPlant):
         self.kuka.hold()
         if self.client is not None:
             self.client.hold()
+        self._energy_rule_armed = False  # the stop is under way: the rule has spoken
 
     def command(self, k: int) -> None:
         self.kuka.command(k, self._servicer_flange_target, self.data, self._kuka_faults)
         if self.client is not None:
             self.client.command(k, self.data)
+        if self._port is not None and self._port.max_emulation_energy_J is not None and self._energy_rule_armed:
+            self._energy_rule(k)
 
     def handle_pose(self):
         """The client handle's pose and twist for the flight software (``relative_to:
@@ -288,6 +293,16 @@ class FacilityPlant(MujocoPlant):
         if self.client is None:
             raise ModelError("trajectory.relative_to needs a client (the scenario's client: block)")
         return self.client.handle_pose()
+
+    def _energy_rule(self, k: int) -> None:
+        """facility.passivity.max_emulation_energy_J: the observed energy the loop created, bounded."""
+        created = self._port.violation()
+        if created is not None:
+            bound = self._port.max_emulation_energy_J
+            raise SafetyStop(f"emulation energy: the client port's observer saw {created:.4g} J created by the "
+                             f"loop, more than facility.passivity.max_emulation_energy_J = {bound:g} J",
+                             rule="emulation_energy", channel="port_energy_J", value=-created, limit=-bound,
+                             t_s=k * self.dt_s)
 
     def step(self) -> None:
         if self.bumper is not None:  # the bumper's wrench on the mockup, held over this step
@@ -304,7 +319,8 @@ class FacilityPlant(MujocoPlant):
                 + [f"kuka_qd_{i}" for i in range(1, 7)] + [f"kuka_flange_pos_{a}" for a in "xyz"]
                 + [f"tau_joint_cmd_{i}" for i in range(1, 8)] + (list(FT_CHANNELS) if self.ft is not None else [])
                 + (list(CLIENT_FACILITY_CHANNELS) if self.client is not None else [])
-                + (list(_bumper_channels()) if self.bumper is not None else []))
+                + (list(_bumper_channels()) if self.bumper is not None else [])
+                + (list(_port_channels()) if self._port is not None else []))
 
     def lab_base_in_inertial(self) -> pin.SE3:
         """The satellite pose implied by where the KUKA physically put the LWR base."""
@@ -328,7 +344,10 @@ class FacilityPlant(MujocoPlant):
             self.client.record(out[c:c + len(CLIENT_FACILITY_CHANNELS)])
             c += len(CLIENT_FACILITY_CHANNELS)
         if self.bumper is not None:
-            self.bumper.record(out[c:], self._R_il, self._p_il)
+            self.bumper.record(out[c:c + 7], self._R_il, self._p_il)
+            c += 7
+        if self._port is not None:
+            self._port.record(out[c:c + 4])
 
     def summary_extra(self, trace: dict) -> dict:
         from facility.summary import emulation_metrics
@@ -354,3 +373,9 @@ def _bumper_channels():
     from facility.client.bumper import BUMPER_CHANNELS
 
     return BUMPER_CHANNELS
+
+
+def _port_channels():
+    from facility.passivity.port import PORT_CHANNELS
+
+    return PORT_CHANNELS

@@ -14,6 +14,7 @@ from pydantic import Field, field_validator, model_validator
 
 from facility.client.config import ClientCfg
 from facility.client_robot.config import ClientRobotCfg
+from facility.passivity.config import PassivityCfg
 from facility.faults.config import FaultList
 from facility.run_folder import SafeName
 from facility.safety.config import SafetyCfg
@@ -154,6 +155,7 @@ class FacilityCfg(Strict):
     feasibility_check: bool = Field(True, description="predict the base motion before the run and refuse runs the KUKA cannot follow")
     wrench_feedback: bool | None = Field(None, description="feed the wrist F/T sensor's compensated wrench into the virtual base integrator (eq. 1 with F_e); null: on when arm.tool has an F/T sensor; false: joint-only integration (F_e = 0)")
     client_robot: ClientRobotCfg = Field(ClientRobotCfg(), description="with a client: the client's KUKA and the mockup on its flange (docs/contact.md, facility section); unused without a client")
+    passivity: PassivityCfg = Field(PassivityCfg(), description="with a client: time-domain passivity at the client F/T port (docs/passivity.md); off by default")
     kuka_timeout_periods: int = Field(10, ge=1, le=10, description="consecutive KUKA command periods without a delivered command the KUKA tolerates; one more and it stops (SafetyStop kuka_command_timeout). 10, the default and the largest: the default Timeout of KUKA RSI 4.x's ETHERNET object")
 
     _h = field_validator("initial_momentum", mode="before")(_vec(6, at_most=1e4))

@@ -1,0 +1,25 @@
+"""``facility.passivity``: the facility's energy compensation at the client F/T port (issue 13).
+
+Off by default: the facility runs exactly as without it (no observer, no columns). Only a
+facility run with a client uses it (facility.client_robot.rig).
+"""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from facility.passivity.observer import ALPHA_MAX_NS_PER_M, V_FLOOR_MPS
+from facility.validation import Strict
+
+__all__ = ["PassivityCfg"]
+
+
+class PassivityCfg(Strict):
+    """Time-domain passivity at the client F/T port (docs/passivity.md)."""
+
+    observe: bool = Field(False, description="run the delay's passivity observer and record port_energy_J, passivity_alpha_{x,y,z} (no action unless delay: true)")
+    delay: bool = Field(False, description="the delay's passivity controller: variable damping on the virtual client that dissipates the energy the loop's delay creates (implies observe)")
+    integrator: bool = Field(False, description="the virtual client's passive integrator (facility.client.virtual 'passive': its rotational excess paid back) instead of 'midpoint'")
+    alpha_max_Ns_per_m: float = Field(ALPHA_MAX_NS_PER_M, gt=0.0, le=1e7, allow_inf_nan=False, description="cap of the damping [N s/m]; default 2 sqrt(1e5 N/m x 200 kg), the map's stiffest contact critically damped")
+    v_floor_mps: float = Field(V_FLOOR_MPS, ge=0.0, le=1.0, allow_inf_nan=False, description="no damping below this commanded speed [m/s] (the KUKA's resolution per second)")
+    max_emulation_energy_J: float | None = Field(None, gt=0.0, allow_inf_nan=False, description="safety stop (rule emulation_energy) when the observed energy the loop created exceeds this [J]; null: no rule (needs observe or delay)")

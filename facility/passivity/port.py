@@ -1,0 +1,84 @@
+"""The delay's passivity observer/controller at the facility's client F/T port (issue 13 item 2).
+
+Per 1 ms cycle, in facility.client_robot.rig.ClientSide.advance, before the virtual client
+integrates the flange wrench mapped to its COM (inertial axes), ``ClientPort.step``:
+
+* F: the measured force on the client [N] (wrench_com_i[:3]), held over the step to come;
+* v_c: the virtual client's commanded mean velocity of that step, v + h F / 2m (its
+  "midpoint" integrator renders exactly x + h v + h^2 F / 2m), mobility b = h / 2m;
+* P_r: the power the contact put into the mockup over the last rendered interval: the force
+  held over it (this port's previous F) times the mockup's displacement over it / h (the
+  mockup pose the lab sensed, ``lab_pos``, one step old like the force: the pair matches);
+* the observer/controller (facility.passivity.observer.DelayPassivity) returns the damping
+  force u, added to wrench_com_i[:3]; E(k) per axis is kept for the trace and the energy rule.
+
+Trace columns (``PORT_CHANNELS``, only with ``facility.passivity.observe`` or ``delay``):
+``port_energy_J`` (the port's E summed over its axes), ``passivity_alpha_{x,y,z}`` [N s/m].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from facility.passivity.observer import DelayPassivity
+
+__all__ = ["ClientPort", "make_client_port", "PORT_CHANNELS"]
+
+PORT_CHANNELS = ["port_energy_J"] + [f"passivity_alpha_{a}" for a in "xyz"]
+
+
+class ClientPort:
+    """The client F/T port's observer (and controller if ``active``), preallocated."""
+
+    def __init__(self, mass_kg: float, dt_s: float, active: bool, alpha_max: float, v_floor_mps: float,
+                 max_emulation_energy_J: float | None) -> None:
+        self.h = float(dt_s)
+        self.b = self.h / (2.0 * mass_kg)
+        self.pc = DelayPassivity(3, dt_s, self.b, alpha_max, v_floor_mps, active)
+        self.max_emulation_energy_J = max_emulation_energy_J
+        self._F_prev = np.zeros(3)
+        self._p_prev = None
+        self._v_c = np.zeros(3)
+        self._p_r = np.zeros(3)
+
+    def reset(self) -> None:
+        self.pc.reset()
+        self._F_prev[:] = 0.0
+        self._p_prev = None
+
+    @property
+    def energy_J(self) -> float:
+        return float(self.pc.energy_J.sum())
+
+    def step(self, wrench_com_i: np.ndarray, v_mps: np.ndarray, lab_pos_m: np.ndarray) -> None:
+        F = wrench_com_i[:3]
+        np.multiply(F, self.b, out=self._v_c)
+        self._v_c += v_mps
+        if self._p_prev is None:
+            self._p_prev = lab_pos_m.copy()
+            self._p_r[:] = 0.0
+        else:
+            np.subtract(lab_pos_m, self._p_prev, out=self._p_r)
+            self._p_r *= self._F_prev / self.h
+            self._p_prev[:] = lab_pos_m
+        self._F_prev[:] = F
+        u = self.pc.step(F, self._v_c, self._p_r)
+        F += u
+
+    def violation(self) -> float | None:
+        """The observed energy created [J] if it exceeds the bound, else None."""
+        if self.max_emulation_energy_J is None:
+            return None
+        created = -self.energy_J
+        return created if created > self.max_emulation_energy_J else None
+
+    def record(self, out: np.ndarray) -> None:
+        out[0] = self.pc.energy_J.sum()
+        out[1:4] = self.pc.alpha
+
+
+def make_client_port(cfg, mass_kg: float, dt_s: float) -> ClientPort | None:
+    """The port of a ``facility.passivity`` block, or None when it asks for nothing."""
+    if cfg is None or not (cfg.observe or cfg.delay):
+        return None
+    return ClientPort(mass_kg, dt_s, cfg.delay, cfg.alpha_max_Ns_per_m, cfg.v_floor_mps, cfg.max_emulation_energy_J)

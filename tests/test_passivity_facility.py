@@ -1,0 +1,72 @@
+"""facility.passivity at the client F/T port of the facility: bounce_1d_hil compensated, the energy rule."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import SCENARIO_DIR
+
+from facility.passivity import analysis as an
+from facility.run import run_scenario
+from facility.scenario import load_scenario
+from facility.trace import read_trace
+
+HIL = SCENARIO_DIR / "bounce_1d_hil.yaml"
+KE0 = 0.5 * 200.0 * 0.05 ** 2  # bounce_1d_sim's approach: 0.25 J
+
+
+def _run(tmp_path, **over):
+    scn = load_scenario(HIL, {"duration_s": 1.0, **over})
+    s = run_scenario(scn, tmp_path, handle_sigint=False)
+    trace, _ = read_trace(tmp_path)
+    return s, trace
+
+
+@pytest.mark.parametrize("period", [1, 4, 12])
+def test_compensated_facility_bounce_is_the_orbits(tmp_path, period):
+    """c = 0: with the delay's controller the virtual client leaves within 3 % of the truth's
+    e = 1 (the closed form; bounce_1d_sim gives it to 2e-6), the energy the facility created
+    (kinetic energy out minus the truth's) at least 10x smaller than without, the observer's
+    E never below minus the energy in flight ((tau/h + 1) cycles of the peak port power) and
+    back >= -1e-9 at the end."""
+    e_truth = an.undelayed_restitution(200.0, 1e4, 0.0)
+    off, _ = _run(tmp_path / "off", **{"facility.kuka_period_cycles": period})
+    on, tr = _run(tmp_path / "on", **{"facility.kuka_period_cycles": period, "facility.passivity.delay": True})
+    assert off["status"] == on["status"] == "ok"
+    assert on["energy"]["restitution"] == pytest.approx(e_truth, rel=0.03)
+    created_off = off["energy"]["kinetic_energy_out_J"] - KE0 * e_truth ** 2
+    created_on = on["energy"]["kinetic_energy_out_J"] - KE0 * e_truth ** 2
+    if period > 1:
+        assert abs(created_on) * 10 < abs(created_off)
+    else:  # at 1 ms the uncompensated loop creates next to nothing (e = 0.9997); the observer,
+        # which sees the rendering lag and not the lab's cancellations, over-dissipates a little
+        assert abs(created_off) < 1e-3 * KE0 and abs(created_on) < 0.01 * KE0
+    E = tr["port_energy_J"]
+    F = np.column_stack([tr[f"bumper_f{a}"] for a in "xyz"])
+    v = np.column_stack([tr[f"client_linvel_{a}"] for a in "xyz"])
+    in_flight = np.abs(np.einsum("ij,ij->i", F, v)).max() * (period + 2) * 1e-3
+    assert E.min() >= -in_flight and E[-1] >= -1e-9
+    assert tr["passivity_alpha_x"].max() > 0 and (tr["passivity_alpha_x"] >= 0).all()
+
+
+def test_off_by_default_no_columns_and_observe_only_changes_nothing(tmp_path):
+    off, tr_off = _run(tmp_path / "off", **{"facility.kuka_period_cycles": 4})
+    obs, tr_obs = _run(tmp_path / "obs", **{"facility.kuka_period_cycles": 4, "facility.passivity.observe": True})
+    assert "port_energy_J" not in tr_off and "port_energy_J" in tr_obs
+    for name in tr_off:  # the observer alone acts on nothing: every column bit-identical
+        if name != "cycle_us" and not name.startswith("timing"):
+            np.testing.assert_array_equal(tr_off[name], tr_obs[name], err_msg=name)
+    assert (tr_obs["passivity_alpha_x"] == 0).all() and tr_obs["port_energy_J"].min() < 0
+
+
+def test_energy_rule_stops_the_run_and_keeps_its_trace(tmp_path):
+    s, tr = _run(tmp_path, **{"facility.kuka_period_cycles": 12, "facility.passivity.observe": True,
+                              "facility.passivity.max_emulation_energy_J": 0.01})
+    assert s["status"] == "safety_stop"
+    stop = s["safety_stop"]
+    assert stop["rule"] == "emulation_energy" and stop["channel"] == "port_energy_J"
+    t_stop = stop["t_s"]
+    assert 0.2 < t_stop < 0.7  # during the contact (0.203 s on)
+    rows = tr["t_s"] <= t_stop
+    assert rows.sum() >= int(t_stop / 1e-3) - 1  # every row up to the stop kept
+    assert tr["port_energy_J"][rows].min() <= -0.01 + 1e-3
