@@ -70,3 +70,14 @@ def test_energy_rule_stops_the_run_and_keeps_its_trace(tmp_path):
     rows = tr["t_s"] <= t_stop
     assert rows.sum() >= int(t_stop / 1e-3) - 1  # every row up to the stop kept
     assert tr["port_energy_J"][rows].min() <= -0.01 + 1e-3
+
+
+def test_trace_schema_documents_issue_13_columns():
+    from facility.client.bumper import BUMPER_CHANNELS
+    from facility.passivity.port import PORT_CHANNELS
+
+    doc = (SCENARIO_DIR.parent / "docs" / "trace_schema.md").read_text()
+    for col in BUMPER_CHANNELS + PORT_CHANNELS:
+        stem = col if col in ("bumper_penetration_m", "port_energy_J") else col.rsplit("_", 1)[0]
+        assert stem in doc, col
+    assert "energy.port_energy_min_J" in doc and "identified_loop_delay_s" in doc
