@@ -36,16 +36,23 @@ BUMPER_CHANNELS = [f"bumper_f{a}" for a in "xyz"] + [f"bumper_point_{a}" for a i
 
 
 @njit(cache=True)
-def bumper_wrench_into(origin, R9, com, vel6, r_c, p_face, n, k, c, lead_s, accel_n, wrench, point, state):
+def bumper_wrench_into(origin, R9, com, vel6, r_c, p_face, n, k, c, lead_s, h, wrench, point, state):
     """The bumper's wrench on the body (world axes, about its COM) into ``wrench`` (6,), the contact
-    point into ``point`` (3,), [penetration of the predicted point [m], normal rate [m/s]] into ``state``.
+    point into ``point`` (3,); ``state`` (4,): [penetration of the predicted point [m], the point's
+    normal rate [m/s], the body origin's normal velocity of the last call [m/s], 1 once called].
 
     origin: body frame origin [m]; R9: MuJoCo's row-major body rotation (9,); com: the body's
     COM (xipos) [m]; vel6: mj_objectVelocity of the body frame, world axes [w (3), v (3)];
     r_c: contact point, body frame [m]; p_face, n: the face's point and unit normal (world);
-    k [N/m], c [N s/m]; lead_s: how far ahead of the state the force is evaluated [s];
-    accel_n: the contact point's normal acceleration [m/s^2] (for the damper's rate).
+    k [N/m], c [N s/m]; lead_s: how far ahead of the state the force is evaluated [s]; h: the
+    step [s]. The damper's rate is predicted with the body origin's normal acceleration, the
+    difference of this call's and the last call's normal velocity over h (the lever's rotation
+    neglected: second order in the damper's rate).
     """
+    vo = vel6[3] * n[0] + vel6[4] * n[1] + vel6[5] * n[2]
+    accel_n = (vo - state[2]) / h if state[3] > 0.0 else 0.0
+    state[2] = vo
+    state[3] = 1.0
     r = np.empty(3)
     for i in range(3):
         r[i] = R9[3 * i] * r_c[0] + R9[3 * i + 1] * r_c[1] + R9[3 * i + 2] * r_c[2]
@@ -99,14 +106,14 @@ class Bumper:
         self.r_c = np.asarray(cfg.contact_point_m, float)
         self.wrench = np.zeros(6)
         self.point = np.zeros(3)
-        self.state = np.zeros(2)  # penetration [m], normal rate [m/s]
+        self.state = np.zeros(4)  # bumper_wrench_into's
         self._vel6 = np.zeros(6)
-        self._vn_prev = None
+        self._views = None  # MjData rows of the body, cached at the first sample (they stay put)
 
     def reset(self) -> None:
         self.wrench[:] = 0.0
         self.state[:] = 0.0
-        self._vn_prev = None
+        self._views = None
 
     @property
     def penetration_m(self) -> float:
@@ -114,21 +121,20 @@ class Bumper:
 
     def sample(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         """The wrench of the step to come, from the kinematics in ``d`` (positions and cvel)."""
+        if self._views is None:
+            b = self.body
+            self._views = (d.xpos[b], d.xmat[b], d.xipos[b], d.xfrc_applied[b])
+        xpos, xmat, xipos, _ = self._views
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_XBODY, self.body, self._vel6, 0)
-        b = self.body
-        vn_prev = self._vn_prev
-        accel = 0.0
-        if vn_prev is not None:
-            # the body origin's normal acceleration (the lever's rotation neglected: second order in the damper's rate)
-            vn_now = float(self.normal @ self._vel6[3:])
-            accel = (vn_now - vn_prev) / self.h
-        bumper_wrench_into(d.xpos[b], d.xmat[b], d.xipos[b], self._vel6, self.r_c, self.p_face, self.normal,
-                           self.k, self.c, self.lead_s, accel, self.wrench, self.point, self.state)
-        self._vn_prev = float(self.normal @ self._vel6[3:])
+        bumper_wrench_into(xpos, xmat, xipos, self._vel6, self.r_c, self.p_face, self.normal,
+                           self.k, self.c, self.lead_s, self.h, self.wrench, self.point, self.state)
 
     def apply(self, d: mujoco.MjData) -> None:
         """Hold the sampled wrench over the next step (the client body's row of ``xfrc_applied``)."""
-        d.xfrc_applied[self.body] = self.wrench
+        if self._views is None:
+            d.xfrc_applied[self.body] = self.wrench
+        else:
+            self._views[3][:] = self.wrench
 
     def record(self, out: np.ndarray, R_inertial_world=None, p_inertial_world=None) -> None:
         """BUMPER_CHANNELS, in the inertial frame (rotated from the scene's world if given)."""
@@ -145,4 +151,4 @@ def warm_up() -> None:
     """Compile ``bumper_wrench_into`` for the argument types the plants pass (MjData rows)."""
     z3 = np.zeros(3)
     bumper_wrench_into(z3, np.eye(3).ravel(), z3, np.zeros(6), z3, z3, np.array([1.0, 0.0, 0.0]), 1.0, 0.0, 1e-3,
-                       0.0, np.zeros(6), np.zeros(3), np.zeros(2))
+                       1e-3, np.zeros(6), np.zeros(3), np.zeros(4))
