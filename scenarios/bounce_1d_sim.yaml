@@ -17,6 +17,8 @@ client:
   # m: issue 12's client (a small-satellite bus of the ESPA-plus class, docs/contact.md).
   mass_kg: 200.0
   inertia_kgm2: [40.0, 45.0, 35.0]
+  # 2 m ahead of the servicer along x: its face 0.86 m clear of the holding tool (no contact
+  # pair without a probe anyway), and where bounce_1d_hil's client KUKA can render it.
   pos_m: [2.0, 0.0, 0.78]
   # v0: 50 mm/s, the order of a docking or berthing contact speed (the lead's air-bearing
   # docking case approached at 20 mm/s; contact_hil_notes.md); slow enough for the KUKA.
