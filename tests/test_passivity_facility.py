@@ -81,3 +81,11 @@ def test_trace_schema_documents_issue_13_columns():
         stem = col if col in ("bumper_penetration_m", "port_energy_J") else col.rsplit("_", 1)[0]
         assert stem in doc, col
     assert "energy.port_energy_min_J" in doc and "identified_loop_delay_s" in doc
+
+
+def test_energy_rule_without_observer_is_one_line_exit_2(tmp_path):
+    from helpers import assert_one_clear_line, cli
+
+    p = tmp_path / "b.yaml"
+    p.write_text(f"extends: {HIL}\nfacility:\n  passivity: {{max_emulation_energy_J: 0.1}}\n")
+    assert_one_clear_line(cli("validate", str(p)), "b.yaml:", "facility.passivity", "observe")

@@ -6,7 +6,7 @@ facility run with a client uses it (facility.client_robot.rig).
 
 from __future__ import annotations
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from facility.passivity.observer import ALPHA_MAX_NS_PER_M, V_FLOOR_MPS
 from facility.validation import Strict
@@ -23,3 +23,9 @@ class PassivityCfg(Strict):
     alpha_max_Ns_per_m: float = Field(ALPHA_MAX_NS_PER_M, gt=0.0, le=1e7, allow_inf_nan=False, description="cap of the damping [N s/m]; default 2 sqrt(1e5 N/m x 200 kg), the map's stiffest contact critically damped")
     v_floor_mps: float = Field(V_FLOOR_MPS, ge=0.0, le=1.0, allow_inf_nan=False, description="no damping below this commanded speed [m/s] (the KUKA's resolution per second)")
     max_emulation_energy_J: float | None = Field(None, gt=0.0, allow_inf_nan=False, description="safety stop (rule emulation_energy) when the observed energy the loop created exceeds this [J]; null: no rule (needs observe or delay)")
+
+    @model_validator(mode="after")
+    def _rule_needs_the_observer(self):
+        if self.max_emulation_energy_J is not None and not (self.observe or self.delay):
+            raise ValueError("max_emulation_energy_J needs the observer: set observe: true (or delay: true)")
+        return self
