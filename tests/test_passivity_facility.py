@@ -89,3 +89,12 @@ def test_energy_rule_without_observer_is_one_line_exit_2(tmp_path):
     p = tmp_path / "b.yaml"
     p.write_text(f"extends: {HIL}\nfacility:\n  passivity: {{max_emulation_energy_J: 0.1}}\n")
     assert_one_clear_line(cli("validate", str(p)), "b.yaml:", "facility.passivity", "observe")
+
+
+def test_integrator_switch_selects_the_passive_integrator():
+    from facility.build import build
+
+    on = build(load_scenario(HIL, {"facility.passivity.integrator": True}))
+    off = build(load_scenario(HIL))
+    assert on.plant.client.virtual.integrator == "passive" and off.plant.client.virtual.integrator == "midpoint"
+    assert on.plant.client.passivity is None  # the integrator alone runs no delay observer
