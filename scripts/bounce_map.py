@@ -13,8 +13,10 @@
 3. Writes bounce_map.json into --out, the figure to --plot (default docs/bounce_map.png)
    and prints one markdown row per (k, c, N).
 
-The facility's own points (bounce_1d_hil, the client on the second KUKA) are not in this
-map yet: they need issue 12's facility client (docs/passivity.md, "Not done").
+With ``--facility`` also the sweep scenarios/sweeps/bounce_map_hil.yaml (bounce_1d_hil: the
+client mockup on the second KUKA against a bumper fixed in the lab, KUKA period 1 / 4 / 12
+ms x passivity off / on): the facility's points, filled, at the client loop's identified
+delay less the one step by which the recorded lab pose is stale (docs/passivity.md, section 7).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEP = REPO / "scenarios" / "sweeps" / "bounce_map.yaml"
+SWEEP_HIL = REPO / "scenarios" / "sweeps" / "bounce_map_hil.yaml"
 H_S = 1e-3
 V0_MPS = 0.05  # bounce_1d_sim's approach speed
 MASS_KG = 200.0  # bounce_1d_sim's client
@@ -65,6 +68,24 @@ def collect(rows: list[dict]) -> list[dict]:
     return cells
 
 
+def collect_facility(rows: list[dict], cells: list[dict]) -> None:
+    """The facility's points into each (k, c) cell: period, passivity, identified delay, restitution."""
+    for c in cells:
+        c["facility"] = []
+    for r in rows:
+        k, c_ = r["client.bumper.stiffness_N_per_m"], r["client.bumper.damping_Ns_per_m"]
+        cell = next(c for c in cells if c["k_N_per_m"] == k and c["c_Ns_per_m"] == c_)
+        tau = r.get("energy.identified_loop_delay_s")
+        cell["facility"].append({"period_cycles": r["facility.kuka_period_cycles"],
+                                 "passivity": bool(r["facility.passivity.delay"]), "status": r["status"],
+                                 "run_status": r.get("run_status"), "tau_id_s": tau,
+                                 "tau_plot_s": None if tau is None else max(tau - H_S, 0.0),
+                                 "e": r.get("energy.restitution"),
+                                 "kinetic_energy_out_J": r.get("energy.kinetic_energy_out_J"),
+                                 "port_energy_min_J": r.get("energy.port_energy_min_J"),
+                                 "peak_force_N": r.get("energy.peak_force_N")})
+
+
 def plot(cells: list[dict], path: Path) -> None:
     import matplotlib
 
@@ -85,6 +106,13 @@ def plot(cells: list[dict], path: Path) -> None:
                     label="sampled loop, off" if cell["c_Ns_per_m"] == cs[0] else None)
             ax.plot(tau, [p["e_on"] for p in cell["points"]], "x", color=col, ms=7,
                     label="sampled loop, passivity on" if cell["c_Ns_per_m"] == cs[0] else None)
+            for q in cell.get("facility", []):
+                if q["e"] is None or q["tau_plot_s"] is None:
+                    continue
+                first = cell["c_Ns_per_m"] == cs[0] and q["period_cycles"] == 1
+                ax.plot([q["tau_plot_s"] * 1e3], [q["e"]], "^" if q["passivity"] else "s", color=col, ms=7,
+                        mec="k", mew=0.6, label=(("facility, passivity on" if q["passivity"] else "facility, off")
+                                                 if first else None))
             if cell["e_orbit_truth"] is not None:
                 ax.plot([0.0], [cell["e_orbit_truth"]], "*", color="k", ms=11,
                         label="orbit truth (bounce_1d_sim)" if cell["c_Ns_per_m"] == cs[0] else None)
@@ -95,7 +123,8 @@ def plot(cells: list[dict], path: Path) -> None:
         ax.set_ylim(0.0, min(3.0, max(max(c["line_e"]) for c in cells if c["k_N_per_m"] == k) * 1.05))
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper left")
-    fig.suptitle("Delayed bounce: closed form (lines), sampled 1 kHz loop off (o) and on (x), orbit truth (*)")
+    fig.suptitle("Delayed bounce: closed form (lines), sampled 1 kHz loop off (o) / on (x), "
+                 "facility off (filled square) / on (filled triangle), orbit truth (*)", fontsize=10)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -106,6 +135,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="runs/bounce_map", help="sweep folder (default runs/bounce_map)")
     p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p.add_argument("--plot", default=str(REPO / "docs" / "bounce_map.png"), help="figure path (PNG)")
+    p.add_argument("--facility", action="store_true", help="also run bounce_map_hil (the facility's points, 54 cases)")
     args = p.parse_args(argv)
 
     from facility.sweep.runner import run_sweep
@@ -117,6 +147,12 @@ def main(argv=None) -> int:
     result = run_sweep(load_sweep(SWEEP), out, workers=args.workers)
     sweep_s = time.perf_counter() - t0
     cells = collect(result.rows)
+    hil = None
+    if args.facility:
+        t1 = time.perf_counter()
+        hil = run_sweep(load_sweep(SWEEP_HIL), out / "hil", workers=args.workers)
+        hil_s = time.perf_counter() - t1
+        collect_facility(hil.rows, cells)
     (out / "bounce_map.json").write_text(json.dumps({"h_s": H_S, "v0_mps": V0_MPS, "mass_kg": MASS_KG,
                                                      "cells": cells}, indent=2) + "\n")
     plot(cells, Path(args.plot))
@@ -132,6 +168,24 @@ def main(argv=None) -> int:
     n = len(result.rows)
     print(f"sweep: {n} cases, {result.ran} run, {result.reused} reused, {sweep_s:.1f} s "
           f"({60.0 * result.ran / sweep_s if result.ran else float('nan'):.1f} cases/min)")
+    if hil is not None:
+        print("| k [N/m] | c [N s/m] | e orbit truth | period [ms] | passivity | status | tau_id [ms] | e facility | "
+              "e closed form at tau_id - h | energy created [mJ] | peak force [N] |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
+        from facility.passivity import analysis as an
+
+        for c in cells:
+            ke_t = 0.5 * MASS_KG * V0_MPS ** 2 * (c["e_orbit_truth"] or 0.0) ** 2
+            for q in c["facility"]:
+                pred = "-" if q["tau_plot_s"] is None else f"{an.delayed_restitution(MASS_KG, c['k_N_per_m'], c['c_Ns_per_m'], q['tau_plot_s']):.4f}"
+                e = "-" if q["e"] is None else f"{q['e']:.4f}"
+                tau = "-" if q["tau_id_s"] is None else f"{q['tau_id_s'] * 1e3:.2f}"
+                gen = "-" if q["kinetic_energy_out_J"] is None else f"{(q['kinetic_energy_out_J'] - ke_t) * 1e3:.3g}"
+                pk = "-" if q["peak_force_N"] is None else f"{q['peak_force_N']:.1f}"
+                print(f"| {c['k_N_per_m']:.0e} | {c['c_Ns_per_m']:g} | {c['e_orbit_truth']:.6f} | {q['period_cycles']} | "
+                      f"{'on' if q['passivity'] else 'off'} | {q['run_status']} | {tau} | {e} | {pred} | {gen} | {pk} |")
+        print(f"facility sweep: {len(hil.rows)} cases, {hil.ran} run, {hil.reused} reused, {hil_s:.1f} s "
+              f"({60.0 * hil.ran / hil_s if hil.ran else float('nan'):.1f} cases/min)")
     print(f"wrote {out / 'bounce_map.json'} and {args.plot}")
     return 0 if all(r["status"] == "ok" for r in result.rows) else 1
 
