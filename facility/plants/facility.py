@@ -35,7 +35,7 @@ import pinocchio as pin
 
 from controllers.free_floating import ServicerState, quat_wxyz_to_matrix
 from facility.base_integrator import VirtualBaseIntegrator
-from facility.errors import ModelError
+from facility.errors import ModelError, SafetyStop
 from facility.faults.injector import make_injector
 from facility.gravity_comp import GravityCompensation
 from facility.kuka_ik.rig import KukaRig, se3 as _se3
@@ -127,11 +127,20 @@ class FacilityPlant(MujocoPlant):
         self._state: ServicerState | None = None
         self._flange_pos = self.kuka.flange_pos
         self.client = None
+        self.bumper = None
         if client is not None:
             from facility.client_robot.rig import ClientSide
 
             self.client = ClientSide(m, self.data, client, cfg.client_robot, cfg, dt_s)
         self.reset(q0_rad)
+        if client is not None and client.bumper is not None:  # issue 13: the bumper fixed in the lab
+            from facility.client.bumper import Bumper
+
+            # Its face is given in the inertial frame; T_lab_inertial is fixed, so it stands still in the lab.
+            self.bumper = Bumper(m, client.bumper, dt_s, (self.T_lab_inertial.rotation, self.T_lab_inertial.translation),
+                                 stale_steps=1)
+        self._port = None if self.client is None else self.client.passivity  # issue 13: the client F/T port
+        self._energy_rule_armed = True
         # Fault injection (facility.faults): None without runtime faults, and every hook is skipped.
         tool_site = m.site(LWR_PREFIX + TOOL_SITE).id
         # The tool wrench acts on the tool body if there is one, so the F/T sensor feels it.
@@ -167,6 +176,8 @@ class FacilityPlant(MujocoPlant):
     def reset(self, q0_rad: np.ndarray) -> None:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
+        if getattr(self, "bumper", None) is not None:
+            self.bumper.reset()
         self.kuka.place(d)
         self.lwr.place(d, q0_rad)
         self.kuka.servo_gains(m, d)
@@ -245,6 +256,8 @@ class FacilityPlant(MujocoPlant):
                     self._wrench_i)
         if self.client is not None:  # the client KUKA, its flange F/T sensor, the mockup's pose
             self.client.sense(self.model, d)
+        if self.bumper is not None:  # after every reading: the lab's contact of the step to come
+            self.bumper.sample(self.model, d)
         return meas
 
     def base_state(self, meas: Measurement, t_s: float) -> ServicerState:
@@ -272,11 +285,14 @@ class FacilityPlant(MujocoPlant):
         self.kuka.hold()
         if self.client is not None:
             self.client.hold()
+        self._energy_rule_armed = False  # the stop is under way: the rule has spoken
 
     def command(self, k: int) -> None:
         self.kuka.command(k, self._servicer_flange_target, self.data, self._kuka_faults)
         if self.client is not None:
             self.client.command(k, self.data)
+        if self._port is not None and self._port.max_emulation_energy_J is not None and self._energy_rule_armed:
+            self._energy_rule(k)
 
     def handle_pose(self):
         """The client handle's pose and twist for the flight software (``relative_to:
@@ -284,6 +300,21 @@ class FacilityPlant(MujocoPlant):
         if self.client is None:
             raise ModelError("trajectory.relative_to needs a client (the scenario's client: block)")
         return self.client.handle_pose()
+
+    def _energy_rule(self, k: int) -> None:
+        """facility.passivity.max_emulation_energy_J: the observed energy the loop created, bounded."""
+        created = self._port.violation()
+        if created is not None:
+            bound = self._port.max_emulation_energy_J
+            raise SafetyStop(f"emulation energy: the client port's observer saw {created:.4g} J created by the "
+                             f"loop, more than facility.passivity.max_emulation_energy_J = {bound:g} J",
+                             rule="emulation_energy", channel="port_energy_J", value=-created, limit=-bound,
+                             t_s=k * self.dt_s)
+
+    def step(self) -> None:
+        if self.bumper is not None:  # the bumper's wrench on the mockup, held over this step
+            self.bumper.apply(self.data)
+        super().step()
 
     def _servicer_flange_target(self) -> pin.SE3:
         return self.flange_target(self._state)
@@ -294,7 +325,9 @@ class FacilityPlant(MujocoPlant):
                 + [f"lab_base_pos_{a}" for a in "xyz"] + [f"lab_base_quat_{a}" for a in "wxyz"]
                 + [f"kuka_qd_{i}" for i in range(1, 7)] + [f"kuka_flange_pos_{a}" for a in "xyz"]
                 + [f"tau_joint_cmd_{i}" for i in range(1, 8)] + (list(FT_CHANNELS) if self.ft is not None else [])
-                + (list(CLIENT_FACILITY_CHANNELS) if self.client is not None else []))
+                + (list(CLIENT_FACILITY_CHANNELS) if self.client is not None else [])
+                + (list(_bumper_channels()) if self.bumper is not None else [])
+                + (list(_port_channels()) if self._port is not None else []))
 
     def lab_base_in_inertial(self) -> pin.SE3:
         """The satellite pose implied by where the KUKA physically put the LWR base."""
@@ -310,10 +343,18 @@ class FacilityPlant(MujocoPlant):
         out[19:25] = self.kuka_qd
         out[25:28] = self._flange_pos
         out[28:35] = self._tau_d  # controller + gravity compensation: what the joint is asked for
+        c = 35
         if self.ft is not None:
             self.ft.record(out[35:35 + len(FT_CHANNELS)])
+            c += len(FT_CHANNELS)
         if self.client is not None:
-            self.client.record(out[35 + len(FT_CHANNELS):])
+            self.client.record(out[c:c + len(CLIENT_FACILITY_CHANNELS)])
+            c += len(CLIENT_FACILITY_CHANNELS)
+        if self.bumper is not None:
+            self.bumper.record(out[c:c + 7], self._R_il, self._p_il)
+            c += 7
+        if self._port is not None:
+            self._port.record(out[c:c + 4])
 
     def summary_extra(self, trace: dict) -> dict:
         from facility.summary import emulation_metrics
@@ -326,5 +367,22 @@ class FacilityPlant(MujocoPlant):
             from facility.client_robot.metrics import client_summary
 
             client_summary(trace, self.client, out)
+        if self.bumper is not None:
+            from facility.passivity.energy import facility_bounce_energy_block
+
+            out["energy"] = facility_bounce_energy_block(trace, self.client.mass_kg, self.client.params.inertia_kgm2,
+                                                         self._R_il @ self.bumper.normal)
         return out
 
+
+
+def _bumper_channels():
+    from facility.client.bumper import BUMPER_CHANNELS
+
+    return BUMPER_CHANNELS
+
+
+def _port_channels():
+    from facility.passivity.port import PORT_CHANNELS
+
+    return PORT_CHANNELS
