@@ -49,7 +49,8 @@ def _version() -> str:
 def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", paced: bool = False,
                  profile: bool = False, viewer=None, progress=None, handle_sigint: bool = True,
                  viewer_mode: str = "none", pacing: str = "spin", keep_viewer: bool = False,
-                 source: str | None = None, overrides: dict | None = None, keep_journal: bool = False) -> dict:
+                 source: str | None = None, overrides: dict | None = None, keep_journal: bool = False,
+                 cycle: str = "auto") -> dict:
     """Run ``scn``; write trace.parquet, summary.json and scenario.resolved.yaml into ``out_dir`` (if given).
 
     ``viewer_mode`` ("save", "spawn", "web", "none") builds a ``facility.viewer.RunViewer``
@@ -59,7 +60,9 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
     ``source`` (the scenario file), ``scenario_text`` (its text) and ``overrides`` (what
     was applied over it) go into the record with the resolved scenario
     (facility/scenario/record.py). The journal is deleted once trace.parquet is written,
-    unless ``keep_journal``.
+    unless ``keep_journal``. ``cycle`` ("auto", "readable", "compiled"): which 1 ms cycle
+    runs (facility.compiled; "auto" takes the compiled one when every stage of the run has
+    a compiled form); the summary's ``cycle`` block says which ran, and why not compiled.
 
     Returns the summary dict. A fault ends the run with ``status`` naming it; the trace
     up to the fault is kept. SIGINT or SIGTERM ends it cleanly with status "interrupted".
@@ -142,10 +145,17 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
                                 "wall_s": (time.perf_counter_ns() - clock.t0) * 1e-9})
 
     res = None
+    compiled, why_readable = _choose_cycle(cycle, plant, setup, supervisor, getattr(viewer, "mode", viewer_mode))
     try:
-        res = run_loop(plant, setup.controller, setup.trajectory, steps, scn.dt_s, recorder, clock,
-                       stop=stop, profile=profile, on_block=on_block, supervisor=supervisor,
-                       ramp_steps=int(round(scn.safety.stop_ramp_s / scn.dt_s)))
+        if compiled is not None:  # --- compiled cycle (facility.compiled)
+            from facility.compiled import run_compiled_loop
+
+            res = run_compiled_loop(compiled, steps, scn.dt_s, recorder, clock, stop=stop, profile=profile,
+                                    on_block=on_block, ramp_steps=int(round(scn.safety.stop_ramp_s / scn.dt_s)))
+        else:
+            res = run_loop(plant, setup.controller, setup.trajectory, steps, scn.dt_s, recorder, clock,
+                           stop=stop, profile=profile, on_block=on_block, supervisor=supervisor,
+                           ramp_steps=int(round(scn.safety.stop_ramp_s / scn.dt_s)))
     except BaseException:
         if viewer is not None:
             viewer.abort()
@@ -166,6 +176,7 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
                        "steps": int(res.steps_done), "status": res.status,
                        "summary_error": f"{type(exc).__name__}: {exc}"}
         summary["safety"] = {"limits": supervisor.limits_summary()}
+        summary["cycle"] = {"path": res.path, **({"why_readable": why_readable} if why_readable else {})}
         if res.violation is not None:
             stop_row = int(round(res.violation.t_s / scn.dt_s))  # the violating row (if it was recorded)
             summary["safety_stop"] = {**res.violation.as_dict(),
@@ -186,7 +197,18 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
         if viewer.finish(recorder, events, keep_serving=keep_viewer):
             summary["_viewer"] = viewer
     summary["_stage_ns"] = res.stage_ns
+    summary["_stage_names"] = res.stage_names
     return summary
+
+
+def _choose_cycle(choice: str, plant, setup, supervisor, viewer_mode: str):
+    """(compiled cycle or None, why the readable stages run): facility.compiled.select."""
+    from facility.compiled.select import compiled_cycle
+
+    compiled, why = compiled_cycle(choice, plant, setup.controller, setup.trajectory, supervisor, viewer_mode)
+    if compiled is None and choice == "compiled":
+        raise ModelError(f"no compiled cycle for this run: {why}")
+    return compiled, why
 
 
 def _close_controller(controller, res) -> None:

@@ -33,6 +33,8 @@ class LoopResult:
     stage_ns: np.ndarray | None = None  # (steps, len(STAGES)) when profiling
     clock: dict = field(default_factory=dict)
     violation: Violation | None = None  # what stopped the run, when status is "safety_stop"
+    stage_names: tuple = STAGES  # the columns of stage_ns (the compiled cycle has its own: facility.compiled)
+    path: str = "readable"  # which cycle ran: "readable" (these stages) or "compiled" (facility.compiled)
 
 
 class StopRequest:

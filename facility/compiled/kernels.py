@@ -1,0 +1,168 @@
+"""The reference plant's 1 ms cycle as two compiled calls around Pinocchio (issue 15).
+
+``sense_into`` is the readable ``sense`` + ``base_state`` + the state's load into
+Pinocchio's (q, v); ``cycle_into`` is everything after the Pinocchio calls: the
+free-floating reduction (eq. 1-3), the pose error (eq. 5-7), the JT (eq. 8, 11) or FL
+(eq. 13, 15) law, the actuators (saturation, or the joint-torque loop of flexible
+joints), the trace row, the supervisor's row check and, if the row passes, MuJoCo's
+mj_step (through its C function, facility.compiled.mjc) and the next cycle's sensing.
+
+They call the readable stages' own kernels (controllers.kernels, facility.kernels,
+the supervisor's check_row) on the same numbers in the same order, so the trace is
+bit-identical to the readable stages' (tests/test_compiled_cycle.py). Everything the
+cycle owns lives in one float64 workspace ``ws`` and one int64 table ``ix`` (offsets and
+flags, facility.compiled.layout): a numba call costs ~0.15 us per array argument.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from controllers.kernels import (
+    feedback_linearization_law,
+    jacobian_transpose_law,
+    load_servicer_state,
+    pose_error_into,
+    reduce_free_floating,
+)
+from facility.kernels import record_row_into, torque_loop_into
+from facility.safety.supervisor import check_row
+
+__all__ = ["sense_into", "cycle_into", "LAW_JT", "LAW_FL"]
+
+LAW_JT, LAW_FL = 0, 1
+
+# ix slots: MuJoCo addresses and flags, then the workspace's block offsets (layout.BLOCKS order)
+I_QQ, I_QV, I_ACT, I_FQ, I_FV, I_TQ, I_TV, I_FLEX, I_LAW, I_NCOL, I_NG, I_GROUPS = range(12)
+I_BLOCKS = 16
+(B_Q, B_QD, B_TH, B_THD, B_TS, B_TSD, B_K, B_BPOS, B_BQUAT, B_BLIN, B_BANG, B_ROT9, B_QPIN, B_VPIN, B_BROT,
+ B_M, B_X, B_JS, B_HS, B_CS, B_LB, B_LS, B_EEP, B_EER, B_EET, B_ERR, B_TAU, B_KP, B_KD, B_DN, B_MINV, B_LIM,
+ B_KTDT, B_TAUM, B_LAST, B_LO, B_HI, B_GLIM, B_GGAIN, B_INFO) = range(40)
+
+
+@njit(cache=True)
+def _v(ws, ix, b, n):
+    o = ix[I_BLOCKS + b]
+    return ws[o:o + n]
+
+
+@njit(cache=True)
+def _m(ws, ix, b, r, c):
+    o = ix[I_BLOCKS + b]
+    return ws[o:o + r * c].reshape((r, c))
+
+
+@njit(cache=True)
+def sense_into(ws, ix, qpos, qvel, ctrl, quat2mat):
+    """The reference plant's sensors and base state (MuJoCo's free body) into ``ws``, and
+    Pinocchio's (q, v) of that state (controllers.kernels.load_servicer_state)."""
+    n = 7
+    q, qd = _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n)
+    th, thd = _v(ws, ix, B_TH, n), _v(ws, ix, B_THD, n)
+    ts, tsd = _v(ws, ix, B_TS, n), _v(ws, ix, B_TSD, n)
+    qq, qv = ix[I_QQ], ix[I_QV]
+    for i in range(n):
+        q[i] = qpos[qq + i]
+        qd[i] = qvel[qv + i]
+    if ix[I_FLEX]:
+        K = _v(ws, ix, B_K, n)
+        tq, tv = ix[I_TQ], ix[I_TV]
+        for i in range(n):
+            th[i] = qpos[tq + i]
+            thd[i] = qvel[tv + i]
+            ts[i] = (th[i] - q[i]) * K[i]  # tau_s = K_m (theta - q), eq. 18
+            tsd[i] = (thd[i] - qd[i]) * K[i]
+    else:
+        a = ix[I_ACT]
+        for i in range(n):
+            th[i] = q[i]
+            thd[i] = qd[i]
+            ts[i] = ctrl[a + i]
+    fq, fv = ix[I_FQ], ix[I_FV]
+    pos, quat = _v(ws, ix, B_BPOS, 3), _v(ws, ix, B_BQUAT, 4)
+    lin, ang = _v(ws, ix, B_BLIN, 3), _v(ws, ix, B_BANG, 3)
+    rot9 = _v(ws, ix, B_ROT9, 9)
+    for i in range(3):
+        pos[i] = qpos[fq + i]
+        lin[i] = qvel[fv + i]
+    for i in range(4):
+        quat[i] = qpos[fq + 3 + i]
+    quat2mat(rot9.ctypes.data, quat.ctypes.data)  # MuJoCo's own mju_quat2Mat, as the readable stage
+    # Angular velocity (MuJoCo's free joint has it in body axes). np.dot is BLAS's dgemv, as
+    # numpy's matmul in the readable stage: a plain loop differs in the last bit (summation order).
+    np.dot(rot9.reshape((3, 3)), qvel[fv + 3:fv + 6], ang)
+    load_servicer_state(pos, quat, lin, ang, q, qd, _v(ws, ix, B_QPIN, 7 + n), _v(ws, ix, B_VPIN, 6 + n),
+                        _m(ws, ix, B_BROT, 3, 3))
+
+
+@njit(cache=True)
+def cycle_into(ws, ix, qpos, qvel, ctrl, M_pin, nle, J, oMf, drift, row, ref_pos, ref_rot, ref_twist,
+               ref_accel, warn, warn_mask, t_s, step_fn, quat2mat, m_addr, d_addr):
+    """One cycle after Pinocchio's terms (``M_pin``, ``nle``, ``J``, ``oMf`` 4x4, FL's ``drift``):
+    controller, actuators, row, check; if the row passes, mj_step and the next sensing.
+
+    Returns the supervisor's code (-1: passed, stepped).
+    """
+    n, nv = 7, 13
+    M, X = _m(ws, ix, B_M, nv, nv), _m(ws, ix, B_X, 6, n)
+    J_star, H_star, C_star = _m(ws, ix, B_JS, 6, n), _m(ws, ix, B_HS, n, n), _v(ws, ix, B_CS, n)
+    L_b, L_s = _m(ws, ix, B_LB, 6, 6), _m(ws, ix, B_LS, n, n)
+    reduce_free_floating(M_pin, nle, J, M, X, J_star, H_star, C_star, L_b, L_s)
+    ee_pos, ee_rot = _v(ws, ix, B_EEP, 3), _m(ws, ix, B_EER, 3, 3)
+    for i in range(3):
+        ee_pos[i] = oMf[i, 3]
+        for k in range(3):
+            ee_rot[i, k] = oMf[i, k]
+    v = _v(ws, ix, B_VPIN, nv)
+    ee_twist = _v(ws, ix, B_EET, 6)
+    np.dot(J, v, ee_twist)  # x_e' = J v (BLAS, as the readable np.dot)
+    err = _v(ws, ix, B_ERR, 6)
+    pose_error_into(ee_pos, ee_rot, ref_pos, ref_rot, err)
+    q, qd = _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n)
+    tau = _v(ws, ix, B_TAU, n)
+    kp, kd, dn = _v(ws, ix, B_KP, 6), _v(ws, ix, B_KD, 6), _v(ws, ix, B_DN, n)
+    if ix[I_LAW] == LAW_JT:
+        jacobian_transpose_law(J_star, L_s, ee_twist, ref_twist, err, kp, kd, dn, qd, tau)
+    else:
+        feedback_linearization_law(J_star, L_s, M, nle, J, drift, ee_twist, ref_twist, ref_accel, err,
+                                   kp, kd, _v(ws, ix, B_MINV, 6), dn, qd, tau)
+    # actuate (facility.plants.lwr_io.LwrIO.drive)
+    lim = _v(ws, ix, B_LIM, n)
+    a = ix[I_ACT]
+    ts = _v(ws, ix, B_TS, n)
+    if ix[I_FLEX]:
+        kt_dt = _v(ws, ix, B_KTDT, 2)
+        tau_m = _v(ws, ix, B_TAUM, n)
+        torque_loop_into(tau, ts, _v(ws, ix, B_TSD, n), kt_dt[0], kt_dt[1], lim, tau_m)
+        for i in range(n):
+            ctrl[a + i] = tau_m[i]
+    else:
+        for i in range(n):
+            x = tau[i]  # np.clip's result, NaN passing through
+            if x < -lim[i]:
+                x = -lim[i]
+            if x > lim[i]:
+                x = lim[i]
+            ctrl[a + i] = x
+    # the row (facility.rt_loop.loop._fill_row)
+    record_row_into(row, t_s, q, qd, tau, _v(ws, ix, B_BPOS, 3), _v(ws, ix, B_BQUAT, 4), _v(ws, ix, B_BLIN, 3),
+                    _v(ws, ix, B_BANG, 3), ee_pos, ee_rot, ref_pos, ref_rot, err)
+    if ix[I_FLEX]:
+        th = _v(ws, ix, B_TH, n)
+        for i in range(n):
+            row[55 + i] = th[i]
+            row[62 + i] = ts[i]
+    ncol, ng = ix[I_NCOL], ix[I_NG]
+    og = ix[I_GROUPS]
+    groups = ix[og:og + 4 * ng].reshape((ng, 4))
+    code = check_row(row, _v(ws, ix, B_LO, ncol), _v(ws, ix, B_HI, ncol), groups, _v(ws, ix, B_GLIM, ng),
+                     _v(ws, ix, B_GGAIN, ng), warn, warn_mask, _v(ws, ix, B_INFO, 4))
+    if code >= 0:
+        return code
+    step_fn(m_addr, d_addr)
+    last = _v(ws, ix, B_LAST, n)
+    for i in range(n):
+        last[i] = tau[i]
+    sense_into(ws, ix, qpos, qvel, ctrl, quat2mat)
+    return code

@@ -1,0 +1,52 @@
+"""MuJoCo's C functions as ctypes function objects that numba's nopython code can call.
+
+The mujoco Python package loads ``libmujoco.so.<version>`` from its own folder; opening
+the same file again with ``ctypes.CDLL`` returns the same loaded library (dlopen keeps one
+copy per path), so the functions here act on the very ``mjModel``/``mjData`` the bindings
+hold: ``MjModel._address`` and ``MjData._address`` are those structs' addresses.
+
+A numba kernel takes a function below as an argument (numba types a ctypes function
+object as a first-class function of its argtypes; the kernel's cache stays valid across
+processes because the address is an argument, not a constant baked into the machine
+code). Measured (benchmarks/bench_compiled_step.py): mj_step of the lab called from a
+compiled loop is bit-identical to ``mujoco.mj_step`` and saves the bindings' call overhead.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from functools import lru_cache
+
+import mujoco
+
+__all__ = ["libmujoco", "mj_step_fn", "mju_quat2mat_fn"]
+
+
+@lru_cache(maxsize=1)
+def libmujoco() -> ctypes.CDLL:
+    """The libmujoco the mujoco package itself loaded (its version's file in its folder)."""
+    folder = os.path.dirname(mujoco.__file__)
+    name = f"libmujoco.so.{mujoco.__version__}"
+    path = os.path.join(folder, name)
+    if not os.path.exists(path):  # another platform's or build's layout: the compiled cycle is not offered
+        raise OSError(f"{path} not found")
+    return ctypes.CDLL(path)
+
+
+@lru_cache(maxsize=1)
+def mj_step_fn():
+    """``void mj_step(const mjModel* m, mjData* d)``."""
+    f = libmujoco().mj_step
+    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    f.restype = None
+    return f
+
+
+@lru_cache(maxsize=1)
+def mju_quat2mat_fn():
+    """``void mju_quat2Mat(mjtNum res[9], const mjtNum quat[4])`` (the reference plant's base attitude)."""
+    f = libmujoco().mju_quat2Mat
+    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    f.restype = None
+    return f

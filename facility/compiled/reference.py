@@ -1,0 +1,177 @@
+"""The reference plant's cycle in compiled form: which runs it takes, and its set-up.
+
+``reference_cycle(plant, controller, trajectory, supervisor)`` returns a
+``ReferenceCycle`` when every stage of the run has a compiled form, else the reason it
+has not (the loop then runs the readable stages; the summary's ``cycle`` block says
+which ran and why). Compiled so far: the reference plant without client, tool, faults
+or friction, rigid or flexible joints, the built-in JT and FL laws, the minimum-jerk
+reference, the supervisor. The Pinocchio calls stay Python calls, the readable
+controller's: computeAllTerms, updateFramePlacement, getFrameJacobian (and, for FL,
+forwardKinematics + getFrameClassicalAcceleration for J' v).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from facility.compiled import kernels as K
+from facility.compiled.layout import Workspace
+
+__all__ = ["ReferenceCycle", "reference_cycle"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def _start(index) -> int | None:
+    """The first address of a contiguous, unit-step slice; None for anything else."""
+    if isinstance(index, slice) and (index.step in (None, 1)) and index.start is not None:
+        return int(index.start)
+    return None
+
+
+def reference_cycle(plant, controller, trajectory, supervisor):
+    """A ``ReferenceCycle`` for this run, or a string saying why the run has none."""
+    from controllers.feedback_linearization import FeedbackLinearizationController
+    from controllers.jacobian_transpose import JacobianTransposeController
+    from controllers.trajectory import MinimumJerkTrajectory
+    from facility.plants.reference import ReferencePlant
+
+    if not isinstance(plant, ReferencePlant):
+        return f"the {plant.name} plant has no compiled cycle yet"
+    if supervisor is None:
+        return "no supervisor"
+    for what, present in (("a client", plant.client is not None), ("arm.tool", plant.tool is not None),
+                          ("faults", plant.faults is not None), ("Stribeck friction", plant._friction is not None)):
+        if present:
+            return f"{what} has no compiled form yet"
+    if type(controller) not in (JacobianTransposeController, FeedbackLinearizationController):
+        return f"controller {getattr(controller, 'name', type(controller).__name__)!r} is not a built-in law (Python speed)"
+    if type(trajectory) is not MinimumJerkTrajectory:
+        return f"reference {type(trajectory).__name__} has no compiled form yet"
+    lwr = plant.lwr
+    adr = [_start(lwr.q_adr), _start(lwr.v_adr), _start(lwr.act)]
+    if lwr.flexible:
+        adr += [_start(lwr.th_adr), _start(lwr.thd_adr)]
+    if any(a is None for a in adr) or controller.model.n != 7 or controller.model.model.nv != 13:
+        return "the scene's LWR addresses are not contiguous"
+    return ReferenceCycle(plant, controller, trajectory, supervisor)
+
+
+class ReferenceCycle:
+    """The compiled cycle of one reference-plant run (kernels.sense_into, kernels.cycle_into).
+
+    It reads and writes the plant's own MjData, and the workspace holds what the readable
+    stages keep in the plant's Measurement, the controller's model and output: ``sync``
+    copies those back (before a controlled stop, which runs the readable stages).
+    """
+
+    path = "compiled"
+    stages = ("reference", "pinocchio", "compiled_pass", "viewer")
+
+    def __init__(self, plant, controller, trajectory, supervisor) -> None:
+        from controllers.feedback_linearization import FeedbackLinearizationController
+        from facility.compiled.mjc import mj_step_fn, mju_quat2mat_fn
+
+        self.plant, self.controller, self.trajectory, self.supervisor = plant, controller, trajectory, supervisor
+        m, d = plant.model, plant.data
+        lwr = plant.lwr
+        fm = controller.model
+        self.fm = fm
+        self.fl = isinstance(controller, FeedbackLinearizationController)
+        w = Workspace(7, len(supervisor.columns), supervisor.groups)
+        self.w = w
+        ix, b = w.ix, w.block
+        ix[K.I_QQ], ix[K.I_QV], ix[K.I_ACT] = _start(lwr.q_adr), _start(lwr.v_adr), _start(lwr.act)
+        ix[K.I_FQ], ix[K.I_FV] = plant._free_q, plant._free_v
+        ix[K.I_FLEX] = int(lwr.flexible)
+        ix[K.I_LAW] = K.LAW_FL if self.fl else K.LAW_JT
+        if lwr.flexible:
+            ix[K.I_TQ], ix[K.I_TV] = _start(lwr.th_adr), _start(lwr.thd_adr)
+            b(K.B_K)[:] = lwr.K
+            tl = lwr.torque_loop
+            b(K.B_KTDT)[:] = (tl.kt, tl.dt_s)
+            b(K.B_LIM)[:] = tl.limit_Nm
+        else:
+            b(K.B_LIM)[:] = lwr.tau_limit_Nm
+        if self.fl:
+            b(K.B_KP)[:], b(K.B_KD)[:], b(K.B_MINV)[:] = controller.K_p, controller.K_d, controller.M_inv
+        else:
+            b(K.B_KP)[:], b(K.B_KD)[:] = controller.K_P, controller.K_D
+        b(K.B_DN)[:] = controller.D_n
+        sv = supervisor
+        b(K.B_LO)[:], b(K.B_HI)[:] = sv.lo, sv.hi
+        b(K.B_GLIM)[:], b(K.B_GGAIN)[:] = sv.group_limits, sv.group_gains
+        self.q_pin, self.v_pin = b(K.B_QPIN), b(K.B_VPIN)
+        self.M_pin, self.nle = fm.data.M, fm.data.nle  # views Pinocchio writes in place (checked in tests)
+        self.qpos, self.qvel, self.ctrl = d.qpos, d.qvel, d.ctrl
+        self.step_fn, self.quat2mat = mj_step_fn(), mju_quat2mat_fn()
+        self.m_addr, self.d_addr = m._address, d._address
+        self._zeros_nv = np.zeros(fm.model.nv)
+        self._no_drift = np.zeros(6)
+
+    def sense(self) -> None:
+        """The first cycle's sensing (later ones are the end of ``cycle_into``)."""
+        K.sense_into(self.w.ws, self.w.ix, self.qpos, self.qvel, self.ctrl, self.quat2mat)
+
+    def sync(self, row_code: int | None = None) -> None:
+        """Copy the workspace back into the readable objects: the plant's Measurement, the
+        controller's output and model (M, J*, ...), the supervisor's info of ``row_code``."""
+        b, meas, out, fm = self.w.block, self.plant.meas, self.controller.out, self.fm
+        meas.q_rad[:], meas.qd_radps[:] = b(K.B_Q), b(K.B_QD)
+        meas.theta_rad[:], meas.thetad_radps[:] = b(K.B_TH), b(K.B_THD)
+        meas.tau_sensor_Nm[:], meas.tau_sensor_dot[:] = b(K.B_TS), b(K.B_TSD)
+        out.tau_Nm[:], out.error[:] = b(K.B_TAU), b(K.B_ERR)
+        out.ee_pos_m[:], out.ee_rot[:] = b(K.B_EEP), b(K.B_EER).reshape(3, 3)
+        fm.q[:], fm.v[:] = self.q_pin, self.v_pin
+        for name, blk in (("M", K.B_M), ("X", K.B_X), ("J_star", K.B_JS), ("H_star", K.B_HS), ("C_star", K.B_CS),
+                          ("L_b", K.B_LB), ("L_s", K.B_LS), ("ee_pos_m", K.B_EEP), ("ee_rot", K.B_EER),
+                          ("ee_twist", K.B_EET), ("base_rot", K.B_BROT)):
+            arr = getattr(fm, name)
+            arr[...] = b(blk).reshape(arr.shape)
+        fm._Lambda = None
+        if row_code is not None:
+            self.supervisor.info[:] = b(K.B_INFO)
+
+    @property
+    def last_tau(self) -> np.ndarray:
+        return self.w.block(K.B_LAST)
+
+    def make_step(self, marks: np.ndarray | None = None):
+        """The per-cycle function: (t_s, row) -> the supervisor's code. With ``marks`` (int64 (2,))
+        it also writes the perf_counter_ns after the reference sample and after the Pinocchio calls."""
+        ws, ix = self.w.ws, self.w.ix
+        pm, pd, fid = self.fm.model, self.fm.data, self.fm.ee_frame_id
+        q_pin, v_pin = self.q_pin, self.v_pin
+        M_pin, nle = self.M_pin, self.nle
+        qpos, qvel, ctrl = self.qpos, self.qvel, self.ctrl
+        sv = self.supervisor
+        warn, warn_mask = sv.warn, sv.warn_mask
+        step_fn, quat2mat, m_addr, d_addr = self.step_fn, self.quat2mat, self.m_addr, self.d_addr
+        sample = getattr(self.trajectory, "sample")
+        all_terms, placement, jacobian = pin.computeAllTerms, pin.updateFramePlacement, pin.getFrameJacobian
+        cycle = K.cycle_into
+        zeros_nv, no_drift = self._zeros_nv, self._no_drift
+        fl = self.fl
+        fk, acc = pin.forwardKinematics, pin.getFrameClassicalAcceleration
+
+        perf = __import__("time").perf_counter_ns
+
+        def step(t_s, row):
+            ref = sample(t_s)
+            if marks is not None:
+                marks[0] = perf()
+            all_terms(pm, pd, q_pin, v_pin)
+            H = placement(pm, pd, fid).homogeneous
+            J = jacobian(pm, pd, fid, _LWA)
+            if fl:  # J' v (FreeFloatingModel.drift_acceleration)
+                fk(pm, pd, q_pin, v_pin, zeros_nv)
+                drift = acc(pm, pd, fid, _LWA).vector
+            else:
+                drift = no_drift
+            if marks is not None:
+                marks[1] = perf()
+            return cycle(ws, ix, qpos, qvel, ctrl, M_pin, nle, J, H, drift, row, ref.pos_m, ref.rot, ref.twist,
+                         ref.accel, warn, warn_mask, t_s, step_fn, quat2mat, m_addr, d_addr)
+
+        return step

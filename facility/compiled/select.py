@@ -1,0 +1,32 @@
+"""Which cycle a run takes: the compiled one when every stage has a compiled form."""
+
+from __future__ import annotations
+
+__all__ = ["compiled_cycle", "CYCLE_CHOICES"]
+
+CYCLE_CHOICES = ("auto", "readable", "compiled")
+
+
+def compiled_cycle(choice: str, plant, controller, trajectory, supervisor, viewer_mode: str = "none"):
+    """(cycle or None, why not): the compiled cycle for ``choice`` "auto" or "compiled"
+    when the run's stages all have a compiled form; None and the reason otherwise
+    ("readable": asked for). A live viewer (spawn, web) keeps the readable stages.
+    """
+    if choice not in CYCLE_CHOICES:
+        raise ValueError(f"cycle {choice!r}: choose one of {list(CYCLE_CHOICES)}")
+    if choice == "readable":
+        return None, "asked for the readable stages"
+    if viewer_mode not in ("none", "save"):
+        return None, f"the live viewer ({viewer_mode}) runs with the readable stages"
+    try:
+        from facility.compiled.mjc import mj_step_fn
+
+        mj_step_fn()
+    except (OSError, AttributeError) as exc:  # no libmujoco beside the bindings
+        return None, f"MuJoCo's C library is not reachable through ctypes ({exc})"
+    from facility.compiled.reference import reference_cycle
+
+    got = reference_cycle(plant, controller, trajectory, supervisor)
+    if isinstance(got, str):
+        return None, got
+    return got, ""
