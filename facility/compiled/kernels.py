@@ -23,6 +23,7 @@ from controllers.kernels import (
     feedback_linearization_law,
     jacobian_transpose_law,
     load_servicer_state,
+    min_jerk_segment_into,
     pose_error_into,
     reduce_free_floating,
 )
@@ -33,12 +34,14 @@ __all__ = ["sense_into", "cycle_into", "LAW_JT", "LAW_FL"]
 
 LAW_JT, LAW_FL = 0, 1
 
-# ix slots: MuJoCo addresses and flags, then the workspace's block offsets (layout.BLOCKS order)
+# ix slots: where the LWR's address tables start in ix (qpos of q, qvel of qd, actuators,
+# qpos/qvel of the rotors; n each), the free joint's qpos/qvel addresses, flags, then the
+# workspace's block offsets (layout._sizes order)
 I_QQ, I_QV, I_ACT, I_FQ, I_FV, I_TQ, I_TV, I_FLEX, I_LAW, I_NCOL, I_NG, I_GROUPS = range(12)
 I_BLOCKS = 16
 (B_Q, B_QD, B_TH, B_THD, B_TS, B_TSD, B_K, B_BPOS, B_BQUAT, B_BLIN, B_BANG, B_ROT9, B_QPIN, B_VPIN, B_BROT,
  B_M, B_X, B_JS, B_HS, B_CS, B_LB, B_LS, B_EEP, B_EER, B_EET, B_ERR, B_TAU, B_KP, B_KD, B_DN, B_MINV, B_LIM,
- B_KTDT, B_TAUM, B_LAST, B_LO, B_HI, B_GLIM, B_GGAIN, B_INFO) = range(40)
+ B_KTDT, B_TAUM, B_LAST, B_LO, B_HI, B_GLIM, B_GGAIN, B_INFO, B_RPOS, B_RROT, B_RTW, B_RACC) = range(44)
 
 
 @njit(cache=True)
@@ -54,6 +57,36 @@ def _m(ws, ix, b, r, c):
 
 
 @njit(cache=True)
+def sample_into(traj, t_s, pos, rot, twist, accel):
+    """controllers.trajectory.MinimumJerkTrajectory.sample on its arrays packed by
+    facility.compiled.layout.pack_trajectory: [n_t, n_p, t (n_t), pos (n_p x 3),
+    rot (n_p x 9), dp ((n_t - 1) x 3), axis ((n_t - 1) x 3)]."""
+    nt, npt = int(traj[0]), int(traj[1])
+    t = traj[2:2 + nt]
+    op = 2 + nt
+    orot = op + 3 * npt
+    odp = orot + 9 * npt
+    oax = odp + 3 * max(nt - 1, 0)
+    if nt < 2 or t_s <= t[0] or t_s >= t[nt - 1]:
+        k = 0 if (nt < 2 or t_s <= t[0]) else npt - 1
+        for i in range(3):
+            pos[i] = traj[op + 3 * k + i]
+            for j in range(3):
+                rot[i, j] = traj[orot + 9 * k + 3 * i + j]
+        for i in range(6):
+            twist[i] = 0.0
+            accel[i] = 0.0
+        return
+    k = 0  # np.searchsorted(t, t_s, side="right") - 1
+    while k + 1 < nt and t[k + 1] <= t_s:
+        k += 1
+    dur = t[k + 1] - t[k]
+    min_jerk_segment_into((t_s - t[k]) / dur, dur, traj[op + 3 * k:op + 3 * k + 3], traj[odp + 3 * k:odp + 3 * k + 3],
+                          traj[orot + 9 * k:orot + 9 * k + 9].reshape((3, 3)), traj[oax + 3 * k:oax + 3 * k + 3],
+                          pos, rot, twist, accel)
+
+
+@njit(cache=True)
 def sense_into(ws, ix, qpos, qvel, ctrl, quat2mat):
     """The reference plant's sensors and base state (MuJoCo's free body) into ``ws``, and
     Pinocchio's (q, v) of that state (controllers.kernels.load_servicer_state)."""
@@ -63,14 +96,14 @@ def sense_into(ws, ix, qpos, qvel, ctrl, quat2mat):
     ts, tsd = _v(ws, ix, B_TS, n), _v(ws, ix, B_TSD, n)
     qq, qv = ix[I_QQ], ix[I_QV]
     for i in range(n):
-        q[i] = qpos[qq + i]
-        qd[i] = qvel[qv + i]
+        q[i] = qpos[ix[qq + i]]
+        qd[i] = qvel[ix[qv + i]]
     if ix[I_FLEX]:
         K = _v(ws, ix, B_K, n)
         tq, tv = ix[I_TQ], ix[I_TV]
         for i in range(n):
-            th[i] = qpos[tq + i]
-            thd[i] = qvel[tv + i]
+            th[i] = qpos[ix[tq + i]]
+            thd[i] = qvel[ix[tv + i]]
             ts[i] = (th[i] - q[i]) * K[i]  # tau_s = K_m (theta - q), eq. 18
             tsd[i] = (thd[i] - qd[i]) * K[i]
     else:
@@ -78,7 +111,7 @@ def sense_into(ws, ix, qpos, qvel, ctrl, quat2mat):
         for i in range(n):
             th[i] = q[i]
             thd[i] = qd[i]
-            ts[i] = ctrl[a + i]
+            ts[i] = ctrl[ix[a + i]]
     fq, fv = ix[I_FQ], ix[I_FV]
     pos, quat = _v(ws, ix, B_BPOS, 3), _v(ws, ix, B_BQUAT, 4)
     lin, ang = _v(ws, ix, B_BLIN, 3), _v(ws, ix, B_BANG, 3)
@@ -97,14 +130,18 @@ def sense_into(ws, ix, qpos, qvel, ctrl, quat2mat):
 
 
 @njit(cache=True)
-def cycle_into(ws, ix, qpos, qvel, ctrl, M_pin, nle, J, oMf, drift, row, ref_pos, ref_rot, ref_twist,
-               ref_accel, warn, warn_mask, t_s, step_fn, quat2mat, m_addr, d_addr):
+def cycle_into(ws, ix, qpos, qvel, ctrl, M_pin, nle, J, oMf, drift, row, traj, warn, warn_mask, t_s,
+               step_fn, quat2mat, m_addr, d_addr):
     """One cycle after Pinocchio's terms (``M_pin``, ``nle``, ``J``, ``oMf`` 4x4, FL's ``drift``):
-    controller, actuators, row, check; if the row passes, mj_step and the next sensing.
+    the reference at ``t_s`` (``traj``, sample_into), controller, actuators, row, check; if
+    the row passes, mj_step and the next sensing.
 
     Returns the supervisor's code (-1: passed, stepped).
     """
     n, nv = 7, 13
+    ref_pos, ref_rot = _v(ws, ix, B_RPOS, 3), _m(ws, ix, B_RROT, 3, 3)
+    ref_twist, ref_accel = _v(ws, ix, B_RTW, 6), _v(ws, ix, B_RACC, 6)
+    sample_into(traj, t_s, ref_pos, ref_rot, ref_twist, ref_accel)
     M, X = _m(ws, ix, B_M, nv, nv), _m(ws, ix, B_X, 6, n)
     J_star, H_star, C_star = _m(ws, ix, B_JS, 6, n), _m(ws, ix, B_HS, n, n), _v(ws, ix, B_CS, n)
     L_b, L_s = _m(ws, ix, B_LB, 6, 6), _m(ws, ix, B_LS, n, n)
@@ -136,7 +173,7 @@ def cycle_into(ws, ix, qpos, qvel, ctrl, M_pin, nle, J, oMf, drift, row, ref_pos
         tau_m = _v(ws, ix, B_TAUM, n)
         torque_loop_into(tau, ts, _v(ws, ix, B_TSD, n), kt_dt[0], kt_dt[1], lim, tau_m)
         for i in range(n):
-            ctrl[a + i] = tau_m[i]
+            ctrl[ix[a + i]] = tau_m[i]
     else:
         for i in range(n):
             x = tau[i]  # np.clip's result, NaN passing through
@@ -144,7 +181,7 @@ def cycle_into(ws, ix, qpos, qvel, ctrl, M_pin, nle, J, oMf, drift, row, ref_pos
                 x = -lim[i]
             if x > lim[i]:
                 x = lim[i]
-            ctrl[a + i] = x
+            ctrl[ix[a + i]] = x
     # the row (facility.rt_loop.loop._fill_row)
     record_row_into(row, t_s, q, qd, tau, _v(ws, ix, B_BPOS, 3), _v(ws, ix, B_BQUAT, 4), _v(ws, ix, B_BLIN, 3),
                     _v(ws, ix, B_BANG, 3), ee_pos, ee_rot, ref_pos, ref_rot, err)

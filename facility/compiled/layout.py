@@ -6,7 +6,18 @@ import numpy as np
 
 from facility.compiled import kernels as K
 
-__all__ = ["Workspace"]
+__all__ = ["Workspace", "pack_trajectory"]
+
+
+def pack_trajectory(traj) -> np.ndarray:
+    """A controllers.trajectory.MinimumJerkTrajectory's arrays in kernels.sample_into's layout."""
+    t = np.asarray(traj._t, float)
+    parts = [np.array([len(t), len(traj._pos)], float), t]
+    parts += [np.asarray(p, float).ravel() for p in traj._pos]
+    parts += [np.asarray(r, float).ravel() for r in traj._rot]
+    parts += [np.asarray(x, float).ravel() for x in traj._dp]
+    parts += [np.asarray(x, float).ravel() for x in traj._axis]
+    return np.concatenate(parts)
 
 
 def _sizes(n: int, nv: int, ncol: int, ng: int) -> list[int]:
@@ -17,7 +28,8 @@ def _sizes(n: int, nv: int, ncol: int, ng: int) -> list[int]:
             nv * nv, 6 * n, 6 * n, n * n, n, 36, n * n,  # M, X, J*, H*, C*, L_b, L_s
             3, 9, 6, 6, n,                 # ee pos, ee rot, ee twist, pose error, tau
             6, 6, n, 6, n, 2, n, n,        # kp, kd, D_n, M^-1, torque limit, (k_t, d_t), tau_m, last tau
-            ncol, ncol, ng, ng, 4]         # supervisor: lo, hi, group limits, group gains, info
+            ncol, ncol, ng, ng, 4,         # supervisor: lo, hi, group limits, group gains, info
+            3, 9, 6, 6]                    # the reference: pos, rot, twist, accel
 
 
 class Workspace:
@@ -32,13 +44,28 @@ class Workspace:
         sizes = _sizes(n, n + 6, ncol, ng)
         offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         self.ws = np.zeros(int(offsets[-1]))
-        self.ix = np.zeros(K.I_BLOCKS + len(sizes) + 4 * ng, dtype=np.int64)
-        self.ix[K.I_BLOCKS:K.I_BLOCKS + len(sizes)] = offsets[:-1]
+        self.n = n
         og = K.I_BLOCKS + len(sizes)
+        self._tables = og + 4 * ng  # the address tables (set_addresses)
+        self.ix = np.zeros(self._tables + 5 * n, dtype=np.int64)
+        self.ix[K.I_BLOCKS:K.I_BLOCKS + len(sizes)] = offsets[:-1]
         self.ix[K.I_GROUPS] = og
-        self.ix[og:] = np.asarray(groups, dtype=np.int64).ravel()
+        self.ix[og:og + 4 * ng] = np.asarray(groups, dtype=np.int64).ravel()
         self.ix[K.I_NCOL], self.ix[K.I_NG] = ncol, ng
         self._offsets, self._sizes = offsets, sizes
+
+    def set_addresses(self, slot: int, addresses) -> None:
+        """The LWR's n addresses for ix slot ``slot`` (kernels.I_QQ, I_QV, I_ACT, I_TQ, I_TV):
+        a slice or an index array (facility.kernels.as_index)."""
+        k = (K.I_QQ, K.I_QV, K.I_ACT, K.I_TQ, K.I_TV).index(slot)
+        o = self._tables + k * self.n
+        if isinstance(addresses, slice):
+            addresses = np.arange(addresses.start, addresses.stop, addresses.step or 1)
+        addresses = np.asarray(addresses, dtype=np.int64)
+        if addresses.shape != (self.n,):
+            raise ValueError(f"expected {self.n} addresses, got {addresses.shape}")
+        self.ix[o:o + self.n] = addresses
+        self.ix[slot] = o
 
     def block(self, b: int) -> np.ndarray:
         """The numpy view of block ``b`` (kernels.B_*), 1-D."""

@@ -16,18 +16,11 @@ import numpy as np
 import pinocchio as pin
 
 from facility.compiled import kernels as K
-from facility.compiled.layout import Workspace
+from facility.compiled.layout import Workspace, pack_trajectory
 
 __all__ = ["ReferenceCycle", "reference_cycle"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
-def _start(index) -> int | None:
-    """The first address of a contiguous, unit-step slice; None for anything else."""
-    if isinstance(index, slice) and (index.step in (None, 1)) and index.start is not None:
-        return int(index.start)
-    return None
 
 
 def reference_cycle(plant, controller, trajectory, supervisor):
@@ -49,12 +42,8 @@ def reference_cycle(plant, controller, trajectory, supervisor):
         return f"controller {getattr(controller, 'name', type(controller).__name__)!r} is not a built-in law (Python speed)"
     if type(trajectory) is not MinimumJerkTrajectory:
         return f"reference {type(trajectory).__name__} has no compiled form yet"
-    lwr = plant.lwr
-    adr = [_start(lwr.q_adr), _start(lwr.v_adr), _start(lwr.act)]
-    if lwr.flexible:
-        adr += [_start(lwr.th_adr), _start(lwr.thd_adr)]
-    if any(a is None for a in adr) or controller.model.n != 7 or controller.model.model.nv != 13:
-        return "the scene's LWR addresses are not contiguous"
+    if controller.model.n != 7 or controller.model.model.nv != 13:
+        return "the compiled cycle is written for the 7-joint LWR on a free-flying base"
     return ReferenceCycle(plant, controller, trajectory, supervisor)
 
 
@@ -67,7 +56,7 @@ class ReferenceCycle:
     """
 
     path = "compiled"
-    stages = ("reference", "pinocchio", "compiled_pass", "viewer")
+    stages = ("python_glue", "pinocchio", "compiled_pass", "viewer")
 
     def __init__(self, plant, controller, trajectory, supervisor) -> None:
         from controllers.feedback_linearization import FeedbackLinearizationController
@@ -82,12 +71,15 @@ class ReferenceCycle:
         w = Workspace(7, len(supervisor.columns), supervisor.groups)
         self.w = w
         ix, b = w.ix, w.block
-        ix[K.I_QQ], ix[K.I_QV], ix[K.I_ACT] = _start(lwr.q_adr), _start(lwr.v_adr), _start(lwr.act)
+        w.set_addresses(K.I_QQ, lwr.q_adr)
+        w.set_addresses(K.I_QV, lwr.v_adr)
+        w.set_addresses(K.I_ACT, lwr.act)
         ix[K.I_FQ], ix[K.I_FV] = plant._free_q, plant._free_v
         ix[K.I_FLEX] = int(lwr.flexible)
         ix[K.I_LAW] = K.LAW_FL if self.fl else K.LAW_JT
         if lwr.flexible:
-            ix[K.I_TQ], ix[K.I_TV] = _start(lwr.th_adr), _start(lwr.thd_adr)
+            w.set_addresses(K.I_TQ, lwr.th_adr)
+            w.set_addresses(K.I_TV, lwr.thd_adr)
             b(K.B_K)[:] = lwr.K
             tl = lwr.torque_loop
             b(K.B_KTDT)[:] = (tl.kt, tl.dt_s)
@@ -107,6 +99,7 @@ class ReferenceCycle:
         self.qpos, self.qvel, self.ctrl = d.qpos, d.qvel, d.ctrl
         self.step_fn, self.quat2mat = mj_step_fn(), mju_quat2mat_fn()
         self.m_addr, self.d_addr = m._address, d._address
+        self.traj = pack_trajectory(trajectory)
         self._zeros_nv = np.zeros(fm.model.nv)
         self._no_drift = np.zeros(6)
 
@@ -148,7 +141,7 @@ class ReferenceCycle:
         sv = self.supervisor
         warn, warn_mask = sv.warn, sv.warn_mask
         step_fn, quat2mat, m_addr, d_addr = self.step_fn, self.quat2mat, self.m_addr, self.d_addr
-        sample = getattr(self.trajectory, "sample")
+        traj = self.traj
         all_terms, placement, jacobian = pin.computeAllTerms, pin.updateFramePlacement, pin.getFrameJacobian
         cycle = K.cycle_into
         zeros_nv, no_drift = self._zeros_nv, self._no_drift
@@ -158,7 +151,6 @@ class ReferenceCycle:
         perf = __import__("time").perf_counter_ns
 
         def step(t_s, row):
-            ref = sample(t_s)
             if marks is not None:
                 marks[0] = perf()
             all_terms(pm, pd, q_pin, v_pin)
@@ -171,7 +163,7 @@ class ReferenceCycle:
                 drift = no_drift
             if marks is not None:
                 marks[1] = perf()
-            return cycle(ws, ix, qpos, qvel, ctrl, M_pin, nle, J, H, drift, row, ref.pos_m, ref.rot, ref.twist,
-                         ref.accel, warn, warn_mask, t_s, step_fn, quat2mat, m_addr, d_addr)
+            return cycle(ws, ix, qpos, qvel, ctrl, M_pin, nle, J, H, drift, row, traj, warn, warn_mask, t_s,
+                         step_fn, quat2mat, m_addr, d_addr)
 
         return step
