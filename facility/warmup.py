@@ -56,7 +56,18 @@ def _dispatchers(scn) -> list:
         import facility.client.virtual_kernels as vk
 
         out += [vk.step_into, vk.set_state_into, vk.wrench_to_com_into]
+    if _compiled_cycle(scn):
+        from facility.compiled.warmup import dispatchers
+
+        out += dispatchers()
     return out
+
+
+def _compiled_cycle(scn) -> bool:
+    """The run will take the compiled cycle (facility.compiled) unless asked not to."""
+    from facility.compiled.warmup import takes_compiled_cycle
+
+    return takes_compiled_cycle(scn)
 
 
 def _contact_kernels(scn) -> list:
@@ -145,6 +156,10 @@ def _compile(scn) -> None:
         from facility.client.virtual_kernels import warm_up as warm_up_virtual_client
 
         warm_up_virtual_client()
+    if _compiled_cycle(scn):
+        from facility.compiled.warmup import warm_up as warm_up_compiled
+
+        warm_up_compiled(scn.arm.joints == "flexible", scn.controller.type)
 
 
 def warm_up_for(scn, notify: Callable[[str], None] | None = None) -> bool:
