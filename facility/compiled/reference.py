@@ -23,6 +23,25 @@ __all__ = ["ReferenceCycle", "reference_cycle"]
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
+def _replaced(obj, names: tuple[str, ...]) -> str | None:
+    """The first of ``names`` whose method on ``obj`` is not its class hierarchy's own
+    definition (patched on the instance or the class, e.g. a test's monkeypatch, or a
+    subclass's override): the compiled cycle does not run it, so such a run stays readable."""
+    for name in names:
+        if name in vars(obj) if hasattr(obj, "__dict__") else False:
+            return name
+        fn = getattr(type(obj), name, None)
+        owner = next((c for c in type(obj).__mro__ if name in vars(c)), None)
+        if fn is None or owner is None or getattr(fn, "__qualname__", "") != f"{owner.__name__}.{name}" \
+                or getattr(fn, "__module__", "") != owner.__module__:
+            return name
+    return None
+
+
+_PLANT_STAGES = ("sense", "base_state", "actuate", "command", "step", "record_extra", "extra_channels")
+_CONTROLLER_STAGES = ("__call__", "torque")
+
+
 def reference_cycle(plant, controller, trajectory, supervisor):
     """A ``ReferenceCycle`` for this run, or a string saying why the run has none."""
     from controllers.feedback_linearization import FeedbackLinearizationController
@@ -42,6 +61,11 @@ def reference_cycle(plant, controller, trajectory, supervisor):
         return f"controller {getattr(controller, 'name', type(controller).__name__)!r} is not a built-in law (Python speed)"
     if type(trajectory) is not MinimumJerkTrajectory:
         return f"reference {type(trajectory).__name__} has no compiled form yet"
+    for obj, names in ((plant, _PLANT_STAGES), (controller, _CONTROLLER_STAGES), (controller.model, ("update",)),
+                       (trajectory, ("sample",))):
+        name = _replaced(obj, names)
+        if name is not None:
+            return f"{type(obj).__name__}.{name} is not its own (patched or overridden): the readable stages run it"
     if controller.model.n != 7 or controller.model.model.nv != 13:
         return "the compiled cycle is written for the 7-joint LWR on a free-flying base"
     return ReferenceCycle(plant, controller, trajectory, supervisor)
