@@ -7,6 +7,11 @@ mj_step of the plant's scene plus the Pinocchio calls the cycle needs (controlle
 base integrator's centroidal map, facility gravity term), each timed bare in a tight loop.
 
     python benchmarks/bench_cycle.py [--seconds 10] [--viewer save|none] [--repeat 3]
+                                     [--cycle both|readable|auto|compiled]
+
+``--cycle both`` (default) runs each scenario on the readable stages and on the cycle
+``auto`` picks (facility.compiled: the compiled one where the run has a compiled form),
+interleaved run by run in this one process, and prints which path ran.
 """
 
 from __future__ import annotations
@@ -67,16 +72,13 @@ def floor_us(plant, controller_model) -> dict[str, float]:
     return {name: float(np.median(_bare(fn))) for name, fn in calls.items()}
 
 
-def bench(path: Path, seconds: float, viewer: str) -> dict:
+def bench(path: Path, seconds: float, viewer: str, cycle: str = "auto") -> dict:
     from facility.build import build
 
     scn = load_scenario(path).model_copy(update={"duration_s": seconds})
     with tempfile.TemporaryDirectory() as tmp:
         kwargs = {"viewer_mode": viewer} if viewer != "none" else {}
-        try:
-            summary = run_scenario(scn, Path(tmp), profile=True, handle_sigint=False, **kwargs)
-        except TypeError:  # a run_scenario without viewers
-            summary = run_scenario(scn, Path(tmp), profile=True, handle_sigint=False)
+        summary = run_scenario(scn, Path(tmp), profile=True, handle_sigint=False, cycle=cycle, **kwargs)
     st = summary["_stage_ns"] / 1e3
     setup = build(scn)
     setup.controller(setup.plant.base_state(setup.plant.sense(), 0.0), setup.trajectory(0.0))
@@ -88,34 +90,53 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run")
     ap.add_argument("--viewer", default="save", choices=["save", "none"])
     ap.add_argument("--repeat", type=int, default=3, help="runs per scenario (median of medians)")
+    ap.add_argument("--cycle", default="both", choices=["both", "readable", "auto", "compiled"],
+                    help="which 1 ms cycle (facility.compiled); both: readable and auto, interleaved")
     args = ap.parse_args()
     print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, mujoco {mujoco.__version__}, pin {pin.__version__}")
     print(f"each run: {args.seconds:g} s simulated at 1 kHz, recording on, viewer {args.viewer}; "
           f"{args.repeat} runs per scenario\n")
+    cycles = ("readable", "auto") if args.cycle == "both" else (args.cycle,)
     for name in ("paper_hil_jt", "paper_sim_jt"):
-        runs = [bench(ROOT / "scenarios" / f"{name}.yaml", args.seconds, args.viewer) for _ in range(args.repeat)]
-        stages = np.concatenate([r["stages"] for r in runs])
-        totals = [np.median(r["stages"].sum(axis=1)) for r in runs]
-        rtfs = [r["summary"]["timing"]["real_time_factor"] for r in runs]
-        floor = {k: float(np.median([r["floor"][k] for r in runs])) for k in runs[0]["floor"]}
-        floor_total = sum(floor.values())
-        total = float(np.median(totals))
-        print(f"== {name} ({runs[0]['summary']['plant']} plant, {runs[0]['summary']['joints']} joints)")
-        print(f"  {'stage':<22}{'p50 us':>9}{'p99 us':>9}")
-        for i, stage in enumerate(STAGES):
-            col = stages[:, i]
-            print(f"  {stage:<22}{np.percentile(col, 50):9.1f}{np.percentile(col, 99):9.1f}")
-        print(f"  {'total (median of runs)':<22}{total:9.1f}{np.percentile(stages.sum(axis=1), 99):9.1f}"
-              f"   spread of run medians {min(totals):.1f}-{max(totals):.1f} us")
-        print(f"  real-time factor        {np.median(rtfs):.1f} (runs {min(rtfs):.1f}-{max(rtfs):.1f}; "
-              "includes start-up-free loop only)")
-        print("  floor (bare library calls, medians):")
-        for k, v in floor.items():
-            print(f"    {k:<30}{v:7.1f} us")
-        print(f"    {'floor total':<30}{floor_total:7.1f} us")
-        print(f"  cycle / floor             {total / floor_total:.2f}x\n")
+        by_cycle = {c: [] for c in cycles}
+        for _ in range(args.repeat):  # interleaved: readable, auto, readable, auto, ...
+            for c in cycles:
+                by_cycle[c].append(bench(ROOT / "scenarios" / f"{name}.yaml", args.seconds, args.viewer, c))
+        totals_by = {c: float(np.median([np.median(r["stages"].sum(axis=1)) for r in rs])) for c, rs in by_cycle.items()}
+        for c, runs in by_cycle.items():
+            _report(name, c, runs)
+        if len(cycles) == 2:
+            path = by_cycle["auto"][0]["summary"]["cycle"]["path"]
+            print(f"  readable / {path} cycle: {totals_by['readable'] / totals_by['auto']:.2f}x (medians, interleaved)\n")
     return 0
+
+
+def _report(name: str, cycle: str, runs: list) -> None:
+    """Print one scenario's stage table on one cycle (the runs of one --cycle choice)."""
+    stages = np.concatenate([r["stages"] for r in runs])
+    totals = [np.median(r["stages"].sum(axis=1)) for r in runs]
+    rtfs = [r["summary"]["timing"]["real_time_factor"] for r in runs]
+    floor = {k: float(np.median([r["floor"][k] for r in runs])) for k in runs[0]["floor"]}
+    floor_total = sum(floor.values())
+    total = float(np.median(totals))
+    info = runs[0]["summary"].get("cycle", {"path": "readable"})
+    why = f"; readable because {info['why_readable']}" if cycle == "auto" and info.get("why_readable") else ""
+    print(f"== {name} ({runs[0]['summary']['plant']} plant, {runs[0]['summary']['joints']} joints), "
+          f"--cycle {cycle}: {info['path']} cycle ran{why}")
+    print(f"  {'stage':<22}{'p50 us':>9}{'p99 us':>9}")
+    for i, stage in enumerate(runs[0]["summary"].get("_stage_names", STAGES)):
+        col = stages[:, i]
+        print(f"  {stage:<22}{np.percentile(col, 50):9.1f}{np.percentile(col, 99):9.1f}")
+    print(f"  {'total (median of runs)':<22}{total:9.1f}{np.percentile(stages.sum(axis=1), 99):9.1f}"
+          f"   spread of run medians {min(totals):.1f}-{max(totals):.1f} us")
+    print(f"  real-time factor        {np.median(rtfs):.1f} (runs {min(rtfs):.1f}-{max(rtfs):.1f}; "
+          "includes start-up-free loop only)")
+    print("  floor (bare library calls, medians):")
+    for k, v in floor.items():
+        print(f"    {k:<30}{v:7.1f} us")
+    print(f"    {'floor total':<30}{floor_total:7.1f} us")
+    print(f"  cycle / floor             {total / floor_total:.2f}x\n")
 
 
 if __name__ == "__main__":

@@ -155,7 +155,7 @@ def _run_into(folder, scn, text: str, args, source: str, overrides: dict) -> dic
     try:
         return run_scenario(scn, folder.path, scenario_text=text, paced=args.paced, viewer_mode=args.viewer,
                             progress=progress, pacing=args.pacing, keep_viewer=args.viewer == "web", source=source,
-                            overrides=overrides, keep_journal=args.keep_journal)
+                            overrides=overrides, keep_journal=args.keep_journal, cycle=getattr(args, "cycle", "auto"))
     except BaseException:
         kept = folder.abandon()
         if kept is not None:
@@ -383,6 +383,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--viewer", choices=["save", "spawn", "web", "none"], default="save",  # --- viewer
                    help="rerun viewer: save run.rrd (default), spawn the native viewer, "
                         "serve the web viewer on 127.0.0.1, or none")
+    r.add_argument("--cycle", choices=["auto", "readable", "compiled"], default="auto",
+                   help="the 1 ms cycle: auto (default) takes the compiled one (facility/compiled) when every "
+                        "stage of the run has a compiled form, else the readable stages; the summary's cycle "
+                        "block says which ran")
     r.set_defaults(func=cmd_run, parser=r)
 
     v = sub.add_parser("validate", help="check a scenario file without running it")
