@@ -56,10 +56,6 @@ def _dispatchers(scn) -> list:
         import facility.client.virtual_kernels as vk
 
         out += [vk.step_into, vk.set_state_into, vk.wrench_to_com_into]
-    if _compiled_cycle(scn):
-        from facility.compiled.warmup import dispatchers
-
-        out += dispatchers()
     return out
 
 
@@ -156,10 +152,10 @@ def _compile(scn) -> None:
         from facility.client.virtual_kernels import warm_up as warm_up_virtual_client
 
         warm_up_virtual_client()
-    if _compiled_cycle(scn):
-        from facility.compiled.warmup import warm_up as warm_up_compiled
+    if _compiled_cycle(scn):  # loaded if cached; else compiled in the background (facility.compiled.warmup)
+        from facility.compiled.warmup import prepare
 
-        warm_up_compiled(scn.arm.joints == "flexible", scn.controller.type)
+        prepare(scn)
 
 
 def warm_up_for(scn, notify: Callable[[str], None] | None = None) -> bool:

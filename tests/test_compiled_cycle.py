@@ -18,6 +18,7 @@ import pytest
 from helpers import SCENARIO_DIR
 from numba import njit
 
+import facility.compiled.warmup as warmup
 from facility.compiled.mjc import mj_step_fn
 from facility.errors import ModelError
 from facility.run import run_scenario
@@ -118,5 +119,28 @@ def test_runs_without_a_compiled_form_fall_back_and_say_why(tmp_path):
     with pytest.raises(ModelError, match="no compiled cycle for this run"):
         run_scenario(scn, None, handle_sigint=False, cycle="compiled")
     scn = load_scenario(SCENARIO_DIR / "paper_sim_jt.yaml", {"duration_s": 0.01})
+    warmup.ensure_warm()
     s = run_scenario(scn, None, handle_sigint=False, viewer_mode="none")
     assert s["cycle"] == {"path": "compiled"}
+
+
+def test_a_patched_stage_keeps_the_run_readable(monkeypatch):
+    from controllers.jacobian_transpose import JacobianTransposeController
+
+    original = JacobianTransposeController.torque
+    monkeypatch.setattr(JacobianTransposeController, "torque", lambda *a: original(*a))
+    s = run_scenario(load_scenario(SCENARIO_DIR / "paper_sim_jt.yaml", {"duration_s": 0.01}), None,
+                     handle_sigint=False)
+    assert s["cycle"]["path"] == "readable" and "torque is not its own" in s["cycle"]["why_readable"]
+
+
+def test_first_run_on_a_cold_cache_is_readable_and_compiles_in_the_background(monkeypatch):
+    spawned = []
+    monkeypatch.setattr(warmup, "_STATE", {"warmed": False})
+    monkeypatch.setattr(warmup, "_cache_missing", lambda: True)
+    monkeypatch.setattr(warmup, "_compile_in_background", lambda: spawned.append(1))
+    scn = load_scenario(SCENARIO_DIR / "paper_sim_jt.yaml", {"duration_s": 0.01})
+    s = run_scenario(scn, None, handle_sigint=False)
+    assert s["cycle"]["path"] == "readable" and "background" in s["cycle"]["why_readable"] and spawned == [1]
+    s = run_scenario(scn, None, handle_sigint=False, cycle="compiled")  # asked for: compiled in the foreground
+    assert s["cycle"] == {"path": "compiled"} and warmup.warmed()

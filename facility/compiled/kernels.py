@@ -1,11 +1,17 @@
-"""The reference plant's 1 ms cycle as two compiled calls around Pinocchio (issue 15).
+"""The reference plant's 1 ms cycle as compiled calls around Pinocchio's (issue 15).
 
-``sense_into`` is the readable ``sense`` + ``base_state`` + the state's load into
-Pinocchio's (q, v); ``cycle_into`` is everything after the Pinocchio calls: the
-free-floating reduction (eq. 1-3), the pose error (eq. 5-7), the JT (eq. 8, 11) or FL
-(eq. 13, 15) law, the actuators (saturation, or the joint-torque loop of flexible
-joints), the trace row, the supervisor's row check and, if the row passes, MuJoCo's
-mj_step (through its C function, facility.compiled.mjc) and the next cycle's sensing.
+Per cycle, after Pinocchio's terms: the free-floating reduction (eq. 1-3,
+controllers.kernels.reduce_free_floating), ``task_into`` (the reference, the tool pose
+and twist, the pose error, eq. 5-7), the JT (eq. 8, 11) or FL (eq. 13, 15) law
+(controllers.kernels), then ``actuate_step_into``: the actuators (saturation, or the
+joint-torque loop of flexible joints), the trace row, the supervisor's row check and, if
+the row passes, MuJoCo's mj_step (through its C function, facility.compiled.mjc) and the
+next cycle's sensing (``sense_into``: the readable ``sense`` + ``base_state`` + the
+state's load into Pinocchio's (q, v)).
+
+The reduction and the laws are called as they are, not from inside a fused kernel: numba
+re-optimises every kernel a kernel calls together with it, and those two are the largest
+(a fused pass doubled a cold start's compile time, 16 s -> 28 s CPU; docs/architecture.md).
 
 They call the readable stages' own kernels (controllers.kernels, facility.kernels,
 the supervisor's check_row) on the same numbers in the same order, so the trace is
@@ -19,18 +25,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from controllers.kernels import (
-    feedback_linearization_law,
-    jacobian_transpose_law,
-    load_servicer_state,
-    min_jerk_segment_into,
-    pose_error_into,
-    reduce_free_floating,
-)
+from controllers.kernels import load_servicer_state, min_jerk_segment_into, pose_error_into
 from facility.kernels import record_row_into, torque_loop_into
 from facility.safety.supervisor import check_row
 
-__all__ = ["sense_into", "cycle_into", "LAW_JT", "LAW_FL"]
+__all__ = ["sense_into", "task_into", "actuate_step_into", "sample_into", "LAW_JT", "LAW_FL"]
 
 LAW_JT, LAW_FL = 0, 1
 
@@ -130,40 +129,29 @@ def sense_into(ws, ix, qpos, qvel, ctrl, quat2mat):
 
 
 @njit(cache=True)
-def cycle_into(ws, ix, qpos, qvel, ctrl, M_pin, nle, J, oMf, drift, row, traj, warn, warn_mask, t_s,
-               step_fn, quat2mat, m_addr, d_addr):
-    """One cycle after Pinocchio's terms (``M_pin``, ``nle``, ``J``, ``oMf`` 4x4, FL's ``drift``):
-    the reference at ``t_s`` (``traj``, sample_into), controller, actuators, row, check; if
-    the row passes, mj_step and the next sensing.
-
-    Returns the supervisor's code (-1: passed, stepped).
-    """
-    n, nv = 7, 13
+def task_into(ws, ix, J, oMf, traj, t_s):
+    """Between Pinocchio's terms and the law: the reference at ``t_s`` (``traj``,
+    sample_into), the tool pose (``oMf`` 4x4) and twist x_e' = J v, the pose error (eq. 5-7)."""
     ref_pos, ref_rot = _v(ws, ix, B_RPOS, 3), _m(ws, ix, B_RROT, 3, 3)
-    ref_twist, ref_accel = _v(ws, ix, B_RTW, 6), _v(ws, ix, B_RACC, 6)
-    sample_into(traj, t_s, ref_pos, ref_rot, ref_twist, ref_accel)
-    M, X = _m(ws, ix, B_M, nv, nv), _m(ws, ix, B_X, 6, n)
-    J_star, H_star, C_star = _m(ws, ix, B_JS, 6, n), _m(ws, ix, B_HS, n, n), _v(ws, ix, B_CS, n)
-    L_b, L_s = _m(ws, ix, B_LB, 6, 6), _m(ws, ix, B_LS, n, n)
-    reduce_free_floating(M_pin, nle, J, M, X, J_star, H_star, C_star, L_b, L_s)
+    sample_into(traj, t_s, ref_pos, ref_rot, _v(ws, ix, B_RTW, 6), _v(ws, ix, B_RACC, 6))
     ee_pos, ee_rot = _v(ws, ix, B_EEP, 3), _m(ws, ix, B_EER, 3, 3)
     for i in range(3):
         ee_pos[i] = oMf[i, 3]
         for k in range(3):
             ee_rot[i, k] = oMf[i, k]
-    v = _v(ws, ix, B_VPIN, nv)
-    ee_twist = _v(ws, ix, B_EET, 6)
-    np.dot(J, v, ee_twist)  # x_e' = J v (BLAS, as the readable np.dot)
-    err = _v(ws, ix, B_ERR, 6)
-    pose_error_into(ee_pos, ee_rot, ref_pos, ref_rot, err)
-    q, qd = _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n)
+    np.dot(J, _v(ws, ix, B_VPIN, J.shape[1]), _v(ws, ix, B_EET, 6))  # BLAS, as the readable np.dot
+    pose_error_into(ee_pos, ee_rot, ref_pos, ref_rot, _v(ws, ix, B_ERR, 6))
+
+
+@njit(cache=True)
+def actuate_step_into(ws, ix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_fn, quat2mat, m_addr, d_addr):
+    """After the law: the actuators (saturation, or the joint-torque loop of flexible joints),
+    the trace row, the supervisor's check; if the row passes, mj_step and the next sensing.
+
+    Returns the supervisor's code (-1: passed, stepped).
+    """
+    n = 7
     tau = _v(ws, ix, B_TAU, n)
-    kp, kd, dn = _v(ws, ix, B_KP, 6), _v(ws, ix, B_KD, 6), _v(ws, ix, B_DN, n)
-    if ix[I_LAW] == LAW_JT:
-        jacobian_transpose_law(J_star, L_s, ee_twist, ref_twist, err, kp, kd, dn, qd, tau)
-    else:
-        feedback_linearization_law(J_star, L_s, M, nle, J, drift, ee_twist, ref_twist, ref_accel, err,
-                                   kp, kd, _v(ws, ix, B_MINV, 6), dn, qd, tau)
     # actuate (facility.plants.lwr_io.LwrIO.drive)
     lim = _v(ws, ix, B_LIM, n)
     a = ix[I_ACT]
@@ -183,8 +171,9 @@ def cycle_into(ws, ix, qpos, qvel, ctrl, M_pin, nle, J, oMf, drift, row, traj, w
                 x = lim[i]
             ctrl[ix[a + i]] = x
     # the row (facility.rt_loop.loop._fill_row)
-    record_row_into(row, t_s, q, qd, tau, _v(ws, ix, B_BPOS, 3), _v(ws, ix, B_BQUAT, 4), _v(ws, ix, B_BLIN, 3),
-                    _v(ws, ix, B_BANG, 3), ee_pos, ee_rot, ref_pos, ref_rot, err)
+    record_row_into(row, t_s, _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n), tau, _v(ws, ix, B_BPOS, 3),
+                    _v(ws, ix, B_BQUAT, 4), _v(ws, ix, B_BLIN, 3), _v(ws, ix, B_BANG, 3), _v(ws, ix, B_EEP, 3),
+                    _m(ws, ix, B_EER, 3, 3), _v(ws, ix, B_RPOS, 3), _m(ws, ix, B_RROT, 3, 3), _v(ws, ix, B_ERR, 6))
     if ix[I_FLEX]:
         th = _v(ws, ix, B_TH, n)
         for i in range(n):

@@ -72,7 +72,7 @@ def reference_cycle(plant, controller, trajectory, supervisor):
 
 
 class ReferenceCycle:
-    """The compiled cycle of one reference-plant run (kernels.sense_into, kernels.cycle_into).
+    """The compiled cycle of one reference-plant run (facility.compiled.kernels).
 
     It reads and writes the plant's own MjData, and the workspace holds what the readable
     stages keep in the plant's Measurement, the controller's model and output: ``sync``
@@ -80,7 +80,7 @@ class ReferenceCycle:
     """
 
     path = "compiled"
-    stages = ("python_glue", "pinocchio", "compiled_pass", "viewer")
+    stages = ("python_glue", "pinocchio", "compiled_passes", "viewer")
 
     def __init__(self, plant, controller, trajectory, supervisor) -> None:
         from controllers.feedback_linearization import FeedbackLinearizationController
@@ -125,10 +125,9 @@ class ReferenceCycle:
         self.m_addr, self.d_addr = m._address, d._address
         self.traj = pack_trajectory(trajectory)
         self._zeros_nv = np.zeros(fm.model.nv)
-        self._no_drift = np.zeros(6)
 
     def sense(self) -> None:
-        """The first cycle's sensing (later ones are the end of ``cycle_into``)."""
+        """The first cycle's sensing (later ones are the end of ``actuate_step_into``)."""
         K.sense_into(self.w.ws, self.w.ix, self.qpos, self.qvel, self.ctrl, self.quat2mat)
 
     def sync(self, row_code: int | None = None) -> None:
@@ -157,37 +156,59 @@ class ReferenceCycle:
     def make_step(self, marks: np.ndarray | None = None):
         """The per-cycle function: (t_s, row) -> the supervisor's code. With ``marks`` (int64 (2,))
         it also writes the perf_counter_ns after the reference sample and after the Pinocchio calls."""
-        ws, ix = self.w.ws, self.w.ix
+        from controllers.kernels import feedback_linearization_law, jacobian_transpose_law, reduce_free_floating
+
+        ws, ix, blk = self.w.ws, self.w.ix, self.w.block
         pm, pd, fid = self.fm.model, self.fm.data, self.fm.ee_frame_id
+        nv, n = pm.nv, self.fm.n
         q_pin, v_pin = self.q_pin, self.v_pin
         M_pin, nle = self.M_pin, self.nle
+        # The workspace's blocks as the readable kernels take them (C-ordered, the readable types)
+        M, X = blk(K.B_M).reshape(nv, nv), blk(K.B_X).reshape(6, n)
+        J_star, H_star, C_star = blk(K.B_JS).reshape(6, n), blk(K.B_HS).reshape(n, n), blk(K.B_CS)
+        L_b, L_s = blk(K.B_LB).reshape(6, 6), blk(K.B_LS).reshape(n, n)
+        ee_twist, err, tau, qd = blk(K.B_EET), blk(K.B_ERR), blk(K.B_TAU), blk(K.B_QD)
+        ref_twist, ref_accel = blk(K.B_RTW), blk(K.B_RACC)
+        kp, kd, dn, m_inv = blk(K.B_KP), blk(K.B_KD), blk(K.B_DN), blk(K.B_MINV)
         qpos, qvel, ctrl = self.qpos, self.qvel, self.ctrl
         sv = self.supervisor
         warn, warn_mask = sv.warn, sv.warn_mask
         step_fn, quat2mat, m_addr, d_addr = self.step_fn, self.quat2mat, self.m_addr, self.d_addr
         traj = self.traj
         all_terms, placement, jacobian = pin.computeAllTerms, pin.updateFramePlacement, pin.getFrameJacobian
-        cycle = K.cycle_into
-        zeros_nv, no_drift = self._zeros_nv, self._no_drift
-        fl = self.fl
+        task, finish = K.task_into, K.actuate_step_into
+        zeros_nv = self._zeros_nv
         fk, acc = pin.forwardKinematics, pin.getFrameClassicalAcceleration
-
         perf = __import__("time").perf_counter_ns
 
-        def step(t_s, row):
+        def step_jt(t_s, row):
             if marks is not None:
                 marks[0] = perf()
             all_terms(pm, pd, q_pin, v_pin)
             H = placement(pm, pd, fid).homogeneous
             J = jacobian(pm, pd, fid, _LWA)
-            if fl:  # J' v (FreeFloatingModel.drift_acceleration)
-                fk(pm, pd, q_pin, v_pin, zeros_nv)
-                drift = acc(pm, pd, fid, _LWA).vector
-            else:
-                drift = no_drift
             if marks is not None:
                 marks[1] = perf()
-            return cycle(ws, ix, qpos, qvel, ctrl, M_pin, nle, J, H, drift, row, traj, warn, warn_mask, t_s,
-                         step_fn, quat2mat, m_addr, d_addr)
+            reduce_free_floating(M_pin, nle, J, M, X, J_star, H_star, C_star, L_b, L_s)
+            task(ws, ix, J, H, traj, t_s)
+            jacobian_transpose_law(J_star, L_s, ee_twist, ref_twist, err, kp, kd, dn, qd, tau)
+            return finish(ws, ix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_fn, quat2mat, m_addr, d_addr)
 
+        def step_fl(t_s, row):
+            if marks is not None:
+                marks[0] = perf()
+            all_terms(pm, pd, q_pin, v_pin)
+            H = placement(pm, pd, fid).homogeneous
+            J = jacobian(pm, pd, fid, _LWA)
+            fk(pm, pd, q_pin, v_pin, zeros_nv)  # J' v (FreeFloatingModel.drift_acceleration)
+            drift = acc(pm, pd, fid, _LWA).vector
+            if marks is not None:
+                marks[1] = perf()
+            reduce_free_floating(M_pin, nle, J, M, X, J_star, H_star, C_star, L_b, L_s)
+            task(ws, ix, J, H, traj, t_s)
+            feedback_linearization_law(J_star, L_s, M, nle, J, drift, ee_twist, ref_twist, ref_accel, err,
+                                       kp, kd, m_inv, dn, qd, tau)
+            return finish(ws, ix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_fn, quat2mat, m_addr, d_addr)
+
+        step = step_fl if self.fl else step_jt
         return step

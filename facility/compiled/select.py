@@ -25,8 +25,14 @@ def compiled_cycle(choice: str, plant, controller, trajectory, supervisor, viewe
     except (OSError, AttributeError) as exc:  # no libmujoco beside the bindings
         return None, f"MuJoCo's C library is not reachable through ctypes ({exc})"
     from facility.compiled.reference import reference_cycle
+    from facility.compiled.warmup import ensure_warm, warmed
 
     got = reference_cycle(plant, controller, trajectory, supervisor)
     if isinstance(got, str):
         return None, got
+    if not warmed():
+        if choice != "compiled":
+            return None, ("the compiled cycle's kernels were not in numba's cache yet (first run): they are "
+                          "compiling in the background for the next runs")
+        ensure_warm()  # asked for: compiled here, before the clock starts
     return got, ""

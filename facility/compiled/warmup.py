@@ -1,16 +1,32 @@
 """Compile the compiled cycle's kernels before a run's clock starts (facility/warmup.py calls it).
 
 Each kernel is called once with the argument types the run passes (MjData's 1-D arrays,
-Pinocchio's Fortran-ordered mass matrix, MuJoCo's strided int32 warning counters, the
-ctypes functions of facility.compiled.mjc), on a dummy workspace whose first trace
-column breaks its bound, so the pass returns before it would step a model.
+MuJoCo's strided int32 warning counters, the ctypes functions of facility.compiled.mjc),
+on a dummy workspace whose first trace column breaks its bound, so the pass returns
+before it would step a model.
+
+Cold start. Compiling these kernels costs ~8 s of CPU on top of the readable ones (numba
+re-optimises every kernel a kernel calls with it). So that the first run after a fresh
+install starts no later than before, a run that finds them missing from numba's cache
+(``prepare``) takes the readable stages and compiles them in a detached, niced
+background process for the runs after it (one at a time: a lock file beside the
+cache); ``--cycle compiled`` compiles them in the foreground instead.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import numpy as np
 
-__all__ = ["warm_up", "dispatchers", "takes_compiled_cycle"]
+__all__ = ["warm_up", "dispatchers", "takes_compiled_cycle", "prepare", "warmed", "ensure_warm"]
+
+_STATE = {"warmed": False}
+_LOCK_STALE_S = 900.0  # a background compile takes ~10-30 s on 2 shared cores; older locks are abandoned ones
 
 
 def takes_compiled_cycle(scn) -> bool:
@@ -24,11 +40,71 @@ def takes_compiled_cycle(scn) -> bool:
 def dispatchers() -> list:
     from facility.compiled import kernels as K
 
-    return [K.sense_into, K.cycle_into, K.sample_into]
+    return [K.sense_into, K.task_into, K.actuate_step_into, K.sample_into]
+
+
+def warmed() -> bool:
+    """Whether this process has the compiled cycle's kernels loaded (the cycle may be taken)."""
+    return _STATE["warmed"]
+
+
+def _lock_path() -> Path:
+    from facility.compiled import kernels as K
+
+    try:
+        folder = Path(K.sense_into._cache._cache_path)
+    except AttributeError:  # numba's internals moved: beside the sources
+        folder = Path(K.__file__).parent / "__pycache__"
+    return folder / "facility_compiled_warmup.lock"
+
+
+def _cache_missing() -> bool:
+    from facility.warmup import _cache_missing as missing
+
+    return missing(dispatchers())
+
+
+def prepare(scn) -> None:
+    """Before a run of ``scn`` that would take the compiled cycle: load its kernels if they
+    are cached (fast), else leave the run on the readable stages and compile them in the background."""
+    if _STATE["warmed"]:
+        return
+    if not _cache_missing():
+        ensure_warm()
+        return
+    _compile_in_background()
+
+
+def ensure_warm() -> None:
+    """Compile (or load) the kernels in this process."""
+    if not _STATE["warmed"]:
+        warm_up(False, "jacobian_transpose")  # one specialization serves every law and joint kind (ix flags)
+        _STATE["warmed"] = True
+
+
+def _compile_in_background() -> None:
+    lock = _lock_path()
+    try:
+        lock.parent.mkdir(parents=True, exist_ok=True)
+        if lock.exists() and time.time() - lock.stat().st_mtime > _LOCK_STALE_S:
+            lock.unlink(missing_ok=True)
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except OSError:  # another run is compiling them (or the folder is read-only): nothing to do
+        return
+    os.close(fd)
+    code = ("import os\ntry:\n    os.nice(10)\nexcept OSError:\n    pass\n"
+            "from facility.compiled.warmup import ensure_warm\n"
+            f"try:\n    ensure_warm()\nfinally:\n    os.unlink({str(lock)!r})\n")
+    try:
+        subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, start_new_session=True, env=dict(os.environ))
+    except OSError:
+        lock.unlink(missing_ok=True)
 
 
 def warm_up(flexible: bool, law: str) -> None:
-    """Compile sense_into and cycle_into (and what they call) for a run of ``law``."""
+    """Compile the compiled cycle's own kernels (and what they call); the law and the reduction
+    are the readable ones, warmed by facility.kernels.warm_up."""
     from facility.compiled import kernels as K
     from facility.compiled.layout import Workspace
     from facility.compiled.mjc import mj_step_fn, mju_quat2mat_fn
@@ -45,14 +121,14 @@ def warm_up(flexible: bool, law: str) -> None:
     w.block(K.B_LIM)[:] = 1.0
     qpos, qvel, ctrl = np.zeros(21), np.zeros(20), np.zeros(7)
     qpos[3] = 1.0
-    M = np.asfortranarray(np.eye(13))
     J = np.zeros((6, 13))
     J[:, 6:12] = np.eye(6)  # J* of rank 6 on the identity inertia
     traj = np.array([0.0, 1.0, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1])
     warn = np.zeros(8, dtype=np.int32)[::2]
     q2m = mju_quat2mat_fn()
     K.sense_into(w.ws, w.ix, qpos, qvel, ctrl, q2m)
-    code = K.cycle_into(w.ws, w.ix, qpos, qvel, ctrl, M, np.zeros(13), J, np.eye(4), np.zeros(6), np.zeros(ncol),
-                        traj, warn, np.ones(4, dtype=np.bool_), 0.0, mj_step_fn(), q2m, 0, 0)
+    K.task_into(w.ws, w.ix, J, np.eye(4), traj, 0.0)
+    code = K.actuate_step_into(w.ws, w.ix, qpos, qvel, ctrl, np.zeros(ncol), warn, np.ones(4, dtype=np.bool_), 0.0,
+                               mj_step_fn(), q2m, 0, 0)
     if code != 0:
         raise RuntimeError(f"compiled cycle warm-up: expected the dummy row to fail its first bound, got {code}")
