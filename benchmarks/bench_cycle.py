@@ -108,7 +108,8 @@ def main() -> int:
             _report(name, c, runs)
         if len(cycles) == 2:
             path = by_cycle["auto"][0]["summary"]["cycle"]["path"]
-            print(f"  readable / {path} cycle: {totals_by['readable'] / totals_by['auto']:.2f}x (medians, interleaved)\n")
+            note = "" if path == "compiled" else " (auto took the readable stages too: the spread is run-to-run noise)"
+            print(f"  readable / {path} cycle: {totals_by['readable'] / totals_by['auto']:.2f}x (medians, interleaved){note}\n")
     return 0
 
 

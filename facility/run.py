@@ -145,8 +145,9 @@ def run_scenario(scn: Scenario, out_dir: Path | None, scenario_text: str = "", p
                                 "wall_s": (time.perf_counter_ns() - clock.t0) * 1e-9})
 
     res = None
-    compiled, why_readable = _choose_cycle(cycle, plant, setup, supervisor, getattr(viewer, "mode", viewer_mode))
+    why_readable = ""
     try:
+        compiled, why_readable = _choose_cycle(cycle, plant, setup, supervisor, getattr(viewer, "mode", viewer_mode))
         if compiled is not None:  # --- compiled cycle (facility.compiled)
             from facility.compiled import run_compiled_loop
 
