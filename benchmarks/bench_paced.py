@@ -1,6 +1,7 @@
 """Paced mode: run paper_hil_jt against the wall clock at 1 kHz and report period errors.
 
-    python benchmarks/bench_paced.py [--seconds 60]
+    python benchmarks/bench_paced.py [--seconds 60] [--scenario FILE] [--pacing spin,sleep-spin]
+                                     [--cycle readable|auto|compiled]
 
 Prints the lateness of each cycle's start against its absolute deadline (p50, p99,
 p99.9, max), the slack left before each deadline, the overrun count, and which of the
@@ -32,6 +33,9 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--scenario", default=str(ROOT / "scenarios" / "paper_hil_jt.yaml"))
     ap.add_argument("--pacing", default="spin,sleep-spin", help="strategies to run, comma-separated")
+    ap.add_argument("--cycle", default="readable", choices=["readable", "auto", "compiled"],
+                    help="the 1 ms cycle (facility.compiled); the compiled one runs the supervisor's check "
+                         "too (about 1 us), the readable one here does not")
     args = ap.parse_args()
     for strategy in args.pacing.split(","):
         run_one(args, strategy)
@@ -46,7 +50,23 @@ def run_one(args, strategy: str) -> None:
     rec = TraceRecorder(trace_columns(plant.joints == "flexible", plant.extra_channels()), None)
     clock = PacedClock(scn.dt_s, strategy=strategy)
     steps = int(round(scn.duration_s / scn.dt_s))
-    res = run_loop(plant, setup.controller, setup.trajectory, steps, scn.dt_s, rec, clock)
+    compiled = None
+    if args.cycle != "readable":
+        from facility.compiled import run_compiled_loop
+        from facility.compiled.select import compiled_cycle
+        from facility.compiled.warmup import ensure_warm
+        from facility.safety.supervisor import Supervisor
+
+        ensure_warm()
+        sup = Supervisor(scn.safety, plant, trace_columns(plant.joints == "flexible", plant.extra_channels()))
+        compiled, why = compiled_cycle(args.cycle, plant, setup.controller, setup.trajectory, sup)
+        if compiled is None and args.cycle == "compiled":
+            raise SystemExit(f"no compiled cycle: {why}")
+    if compiled is not None:
+        res = run_compiled_loop(compiled, steps, scn.dt_s, rec, clock)
+    else:
+        res = run_loop(plant, setup.controller, setup.trajectory, steps, scn.dt_s, rec, clock)
+    print(f"  cycle: {res.path}")
     late = np.asarray(clock.lateness_ns, float) / 1e3
     slack = np.asarray(clock.slack_ns[1:], float) / 1e3
     cyc = rec.array()[:, -1]
