@@ -9,7 +9,8 @@ A numba kernel takes a function below as an argument (numba types a ctypes funct
 object as a first-class function of its argtypes; the kernel's cache stays valid across
 processes because the address is an argument, not a constant baked into the machine
 code). Measured (benchmarks/bench_compiled_step.py): mj_step of the lab called from a
-compiled loop is bit-identical to ``mujoco.mj_step`` and saves the bindings' call overhead.
+compiled loop is bit-identical to ``mujoco.mj_step``; it saves only the bindings' call
+overhead, ~1 us (ratio 1.03-1.05 on the lab and the orbit's scenes, shared machine).
 """
 
 from __future__ import annotations
