@@ -13,6 +13,11 @@ contact_push_sim / paper_sim_jt: issue 12 asks <= 1.6 on the facility) compares 
 measured under the same load; it is printed per round and as the ratio of the medians.
 
     python benchmarks/bench_cycle.py [--seconds 10] [--viewer save|none] [--repeat 3] [--scenarios a,b,...]
+                                     [--cycle both|readable|auto|compiled]
+
+``--cycle both`` (default) runs each scenario on the readable stages and on the cycle
+``auto`` picks (facility.compiled: the compiled one where the run has a compiled form),
+interleaved run by run in this one process, and prints which path ran.
 """
 
 from __future__ import annotations
@@ -87,16 +92,13 @@ def floor_us(plant, controller_model) -> dict[str, float]:
     return {name: float(np.median(_bare(fn))) for name, fn in calls.items()}
 
 
-def bench(path: Path, seconds: float, viewer: str) -> dict:
+def bench(path: Path, seconds: float, viewer: str, cycle: str = "auto") -> dict:
     from facility.build import build
 
     scn = load_scenario(path).model_copy(update={"duration_s": seconds})
     with tempfile.TemporaryDirectory() as tmp:
         kwargs = {"viewer_mode": viewer} if viewer != "none" else {}
-        try:
-            summary = run_scenario(scn, Path(tmp), profile=True, handle_sigint=False, **kwargs)
-        except TypeError:  # a run_scenario without viewers
-            summary = run_scenario(scn, Path(tmp), profile=True, handle_sigint=False)
+        summary = run_scenario(scn, Path(tmp), profile=True, handle_sigint=False, cycle=cycle, **kwargs)
         from facility.trace import read_trace
 
         trace, _ = read_trace(Path(tmp))
@@ -115,6 +117,8 @@ def main() -> int:
     ap.add_argument("--scenarios", default=None,
                     help="comma-separated scenario names of scenarios/ (default: " + ",".join(DEFAULT_SCENARIOS)
                     + ", those that exist)")
+    ap.add_argument("--cycle", default="both", choices=["both", "readable", "auto", "compiled"],
+                    help="which 1 ms cycle (facility.compiled); both: readable and auto, interleaved")
     args = ap.parse_args()
     names = args.scenarios.split(",") if args.scenarios else [n for n in DEFAULT_SCENARIOS if _path(n).is_file()]
     missing = [n for n in names if not _path(n).is_file()]
@@ -124,47 +128,64 @@ def main() -> int:
     print(f"machine: {platform.machine()} {platform.processor() or ''}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, mujoco {mujoco.__version__}, pin {pin.__version__}")
     print(f"each run: {args.seconds:g} s simulated at 1 kHz, recording on, viewer {args.viewer}; "
-          f"{args.repeat} runs per scenario, interleaved\n")
-    by_name: dict[str, list[dict]] = {n: [] for n in names}
-    for _ in range(args.repeat):  # one run of each, then again: every scenario sees the same load
+          f"{args.repeat} runs per scenario and cycle, interleaved\n")
+    cycles = ("readable", "auto") if args.cycle == "both" else (args.cycle,)
+    runs: dict[tuple[str, str], list[dict]] = {(n, c): [] for n in names for c in cycles}
+    for _ in range(args.repeat):  # one run of each (scenario, cycle), then again: all see the same load
         for name in names:
-            by_name[name].append(bench(_path(name), args.seconds, args.viewer))
-    for name, runs in by_name.items():
-        stages = np.concatenate([r["stages"] for r in runs])
-        totals = [np.median(r["stages"].sum(axis=1)) for r in runs]
-        rtfs = [r["summary"]["timing"]["real_time_factor"] for r in runs]
-        floor = {k: float(np.median([r["floor"][k] for r in runs])) for k in runs[0]["floor"]}
-        floor_total = sum(floor.values())
-        total = float(np.median(totals))
-        print(f"== {name} ({runs[0]['summary']['plant']} plant, {runs[0]['summary']['joints']} joints)")
-        print(f"  {'stage':<22}{'p50 us':>9}{'p99 us':>9}")
-        for i, stage in enumerate(STAGES):
-            col = stages[:, i]
-            print(f"  {stage:<22}{np.percentile(col, 50):9.1f}{np.percentile(col, 99):9.1f}")
-        print(f"  {'total (median of runs)':<22}{total:9.1f}{np.percentile(stages.sum(axis=1), 99):9.1f}"
-              f"   spread of run medians {min(totals):.1f}-{max(totals):.1f} us")
-        print(f"  real-time factor        {np.median(rtfs):.1f} (runs {min(rtfs):.1f}-{max(rtfs):.1f}; "
-              "includes start-up-free loop only)")
-        if runs[0]["in_contact"] is not None:
-            touch = np.concatenate([r["stages"].sum(axis=1)[r["in_contact"][:len(r["stages"])]] for r in runs])
-            if len(touch):
-                print(f"  cycles in contact       p50 {np.percentile(touch, 50):.1f} us, p99 {np.percentile(touch, 99):.1f} us "
-                      f"({len(touch)} cycles of {len(stages)})")
-            else:
-                print(f"  cycles in contact       none in {args.seconds:g} s (in_contact: MuJoCo contacts of the probe only)")
-        print("  floor (bare library calls, medians):")
-        for k, v in floor.items():
-            print(f"    {k:<30}{v:7.1f} us")
-        print(f"    {'floor total':<30}{floor_total:7.1f} us")
-        print(f"  cycle / floor             {total / floor_total:.2f}x\n")
+            for c in cycles:
+                runs[(name, c)].append(bench(_path(name), args.seconds, args.viewer, c))
+    for name in names:
+        for c in cycles:
+            _report(name, c, runs[(name, c)], args.seconds)
+        if len(cycles) == 2:
+            a, b = (float(np.median([_median_cycle(r) for r in runs[(name, c)]])) for c in cycles)
+            path = runs[(name, "auto")][0]["summary"].get("cycle", {"path": "readable"})["path"]
+            note = "" if path == "compiled" else " (auto took the readable stages too: the spread is run-to-run noise)"
+            print(f"  {name}: readable / {path} cycle: {a / b:.2f}x (medians, interleaved){note}\n")
+    ratio_cycle = cycles[-1]  # the cycle a user's run takes (auto), or the one asked for
     for contact, free in CONTACT_PAIRS:
-        if contact in by_name and free in by_name:
-            c = [_median_cycle(r) for r in by_name[contact]]
-            f = [_median_cycle(r) for r in by_name[free]]
-            rounds = "  ".join(f"{a / b:.2f}" for a, b in zip(c, f))
-            print(f"== {contact} / {free}: {np.median(c) / np.median(f):.2f} (medians {np.median(c):.1f} / "
-                  f"{np.median(f):.1f} us; per round {rounds})")
+        if contact in names and free in names:
+            c = [_median_cycle(r) for r in runs[(contact, ratio_cycle)]]
+            f = [_median_cycle(r) for r in runs[(free, ratio_cycle)]]
+            rounds = "  ".join(f"{x / y:.2f}" for x, y in zip(c, f))
+            print(f"== {contact} / {free} (--cycle {ratio_cycle}): {np.median(c) / np.median(f):.2f} "
+                  f"(medians {np.median(c):.1f} / {np.median(f):.1f} us; per round {rounds})")
     return 0
+
+
+def _report(name: str, cycle: str, runs: list, seconds: float) -> None:
+    """Print one scenario's stage table on one cycle (the runs of one --cycle choice)."""
+    stages = np.concatenate([r["stages"] for r in runs])
+    totals = [_median_cycle(r) for r in runs]
+    rtfs = [r["summary"]["timing"]["real_time_factor"] for r in runs]
+    floor = {k: float(np.median([r["floor"][k] for r in runs])) for k in runs[0]["floor"]}
+    floor_total = sum(floor.values())
+    total = float(np.median(totals))
+    info = runs[0]["summary"].get("cycle", {"path": "readable"})
+    why = f"; readable because {info['why_readable']}" if cycle == "auto" and info.get("why_readable") else ""
+    print(f"== {name} ({runs[0]['summary']['plant']} plant, {runs[0]['summary']['joints']} joints), "
+          f"--cycle {cycle}: {info['path']} cycle ran{why}")
+    print(f"  {'stage':<22}{'p50 us':>9}{'p99 us':>9}")
+    for i, stage in enumerate(runs[0]["summary"].get("_stage_names", STAGES)):
+        col = stages[:, i]
+        print(f"  {stage:<22}{np.percentile(col, 50):9.1f}{np.percentile(col, 99):9.1f}")
+    print(f"  {'total (median of runs)':<22}{total:9.1f}{np.percentile(stages.sum(axis=1), 99):9.1f}"
+          f"   spread of run medians {min(totals):.1f}-{max(totals):.1f} us")
+    print(f"  real-time factor        {np.median(rtfs):.1f} (runs {min(rtfs):.1f}-{max(rtfs):.1f}; "
+          "includes start-up-free loop only)")
+    if runs[0]["in_contact"] is not None:
+        touch = np.concatenate([r["stages"].sum(axis=1)[r["in_contact"][:len(r["stages"])]] for r in runs])
+        if len(touch):
+            print(f"  cycles in contact       p50 {np.percentile(touch, 50):.1f} us, p99 {np.percentile(touch, 99):.1f} us "
+                  f"({len(touch)} cycles of {len(stages)})")
+        else:
+            print(f"  cycles in contact       none in {seconds:g} s (in_contact: MuJoCo contacts of the probe only)")
+    print("  floor (bare library calls, medians):")
+    for k, v in floor.items():
+        print(f"    {k:<30}{v:7.1f} us")
+    print(f"    {'floor total':<30}{floor_total:7.1f} us")
+    print(f"  cycle / floor             {total / floor_total:.2f}x\n")
 
 
 if __name__ == "__main__":

@@ -59,6 +59,13 @@ def _dispatchers(scn) -> list:
     return out
 
 
+def _compiled_cycle(scn) -> bool:
+    """The run will take the compiled cycle (facility.compiled) unless asked not to."""
+    from facility.compiled.warmup import takes_compiled_cycle
+
+    return takes_compiled_cycle(scn)
+
+
 def _contact_kernels(scn) -> list:
     """(dispatcher, warm-up call) of issue 12's kernels this scenario runs: the target-relative
     reference, the facility's client side (the handle pose, the flange wrench's mapping)."""
@@ -146,6 +153,10 @@ def _compile(scn) -> None:
 
         warm_up_virtual_client()
     _warm_up_bumper(scn)
+    if _compiled_cycle(scn):  # loaded if cached; else compiled in the background (facility.compiled.warmup)
+        from facility.compiled.warmup import prepare
+
+        prepare(scn)
 
 
 def warm_up_for(scn, notify: Callable[[str], None] | None = None) -> bool:
