@@ -77,8 +77,10 @@ def test_trace_schema_documents_issue_13_columns():
     from facility.passivity.port import PORT_CHANNELS
 
     doc = (SCENARIO_DIR.parent / "docs" / "trace_schema.md").read_text()
-    for col in BUMPER_CHANNELS + PORT_CHANNELS:
-        stem = col if col in ("bumper_penetration_m", "port_energy_J") else col.rsplit("_", 1)[0]
+    from facility.passivity.port import BETA_CHANNELS
+
+    for col in BUMPER_CHANNELS + PORT_CHANNELS + BETA_CHANNELS:
+        stem = col if col in ("bumper_penetration_m", "port_energy_J", "passivity_beta_J", "passivity_beta") else col.rsplit("_", 1)[0]
         assert stem in doc, col
     assert "energy.port_energy_min_J" in doc and "identified_loop_delay_s" in doc
 
@@ -98,3 +100,20 @@ def test_integrator_switch_selects_the_passive_integrator():
     off = build(load_scenario(HIL))
     assert on.plant.client.virtual.integrator == "passive" and off.plant.client.virtual.integrator == "midpoint"
     assert on.plant.client.passivity is None  # the integrator alone runs no delay observer
+
+
+def test_passive_integrator_records_its_correction_only_when_on(tmp_path):
+    """passivity_beta_J / passivity_beta: the energy the passive integrator removed and its L scale.
+
+    A tumbling client (0.05, 0.02 rad/s) makes the midpoint rule's rotational excess positive on
+    some steps (docs/passivity.md section 8): there, and only there, beta_J > 0 and beta <= 1.
+    """
+    spin = {"client.angvel_radps": [0.0, 0.05, 0.02]}
+    _, off = _run(tmp_path / "off", **spin)
+    assert "passivity_beta_J" not in off and "passivity_beta" not in off
+    _, on = _run(tmp_path / "on", **spin, **{"facility.passivity.integrator": True})
+    e, beta = on["passivity_beta_J"], on["passivity_beta"]
+    assert (e >= 0).all() and (beta <= 1).all() and (beta > 0).all()
+    assert (e > 0).sum() > 10  # the tumble gives the correction something to do
+    assert (e[beta < 1.0] > 0).all() and (beta[e == 0.0] == 1.0).all()  # (e ~ 1e-20 rounds beta to 1)
+    assert e.sum() < 1e-9  # at 1 ms and these rates the excess is tiny (section 8: ~1e-14 J a step)

@@ -14,6 +14,11 @@ integrates the flange wrench mapped to its COM (inertial axes), ``ClientPort.ste
 
 Trace columns (``PORT_CHANNELS``, only with ``facility.passivity.observe`` or ``delay``):
 ``port_energy_J`` (the port's E summed over its axes), ``passivity_alpha_{x,y,z}`` [N s/m].
+
+The passive integrator's correction (``BETA_CHANNELS``, only with ``facility.passivity.integrator``;
+``record_beta``): ``passivity_beta_J`` the energy the step's correction removed [J] (>= 0: the
+midpoint rule's positive rotational excess, docs/passivity.md section 8) and ``passivity_beta``
+the factor it scaled the angular momentum by (1: nothing removed; sqrt(1 - e / T_rot)).
 """
 
 from __future__ import annotations
@@ -22,9 +27,25 @@ import numpy as np
 
 from facility.passivity.observer import DelayPassivity
 
-__all__ = ["ClientPort", "make_client_port", "PORT_CHANNELS"]
+__all__ = ["ClientPort", "make_client_port", "PORT_CHANNELS", "BETA_CHANNELS", "record_beta"]
 
 PORT_CHANNELS = ["port_energy_J"] + [f"passivity_alpha_{a}" for a in "xyz"]
+BETA_CHANNELS = ["passivity_beta_J", "passivity_beta"]
+
+
+def record_beta(virtual, out: np.ndarray) -> None:
+    """The passive integrator's correction of the last step into ``out`` (2,): [removed J, L scale].
+
+    The correction scaled L from the midpoint's T_rot to T_rot - e (virtual.py), so the factor
+    is sqrt(T_after / (T_after + e)), T_after = L . w / 2 of the state after the step.
+    """
+    e = virtual._x[30]  # StepEnergy.removed_J (virtual.last_step without the tuple)
+    out[0] = e
+    if e > 0.0:
+        t_after = 0.5 * float(virtual._L @ virtual.angvel_radps)
+        out[1] = np.sqrt(t_after / (t_after + e))
+    else:
+        out[1] = 1.0
 
 
 class ClientPort:

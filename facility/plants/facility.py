@@ -60,6 +60,7 @@ from facility.kernels import pose_chain_into
 from facility.plants.base import Measurement, MujocoPlant
 from facility.plants.lwr_io import LwrIO
 from facility.client_robot.rig import CLIENT_FACILITY_CHANNELS
+from facility.passivity.port import record_beta
 from facility.tool.ft_sensor import FT_CHANNELS, WristFT
 
 __all__ = ["FacilityPlant", "KUKA_JOINTS"]
@@ -140,6 +141,8 @@ class FacilityPlant(MujocoPlant):
             self.bumper = Bumper(m, client.bumper, dt_s, (self.T_lab_inertial.rotation, self.T_lab_inertial.translation),
                                  stale_steps=1)
         self._port = None if self.client is None else self.client.passivity  # issue 13: the client F/T port
+        # issue 13 item 3: facility.passivity.integrator -> columns passivity_beta_J, passivity_beta
+        self._passive_integrator = self.client is not None and self.client.virtual.integrator == "passive"
         self._energy_rule_armed = True
         # Fault injection (facility.faults): None without runtime faults, and every hook is skipped.
         tool_site = m.site(LWR_PREFIX + TOOL_SITE).id
@@ -327,7 +330,8 @@ class FacilityPlant(MujocoPlant):
                 + [f"tau_joint_cmd_{i}" for i in range(1, 8)] + (list(FT_CHANNELS) if self.ft is not None else [])
                 + (list(CLIENT_FACILITY_CHANNELS) if self.client is not None else [])
                 + (list(_bumper_channels()) if self.bumper is not None else [])
-                + (list(_port_channels()) if self._port is not None else []))
+                + (list(_port_channels()) if self._port is not None else [])
+                + (list(_beta_channels()) if self._passive_integrator else []))
 
     def lab_base_in_inertial(self) -> pin.SE3:
         """The satellite pose implied by where the KUKA physically put the LWR base."""
@@ -355,6 +359,9 @@ class FacilityPlant(MujocoPlant):
             c += 7
         if self._port is not None:
             self._port.record(out[c:c + 4])
+            c += 4
+        if self._passive_integrator:
+            record_beta(self.client.virtual, out[c:c + 2])
 
     def summary_extra(self, trace: dict) -> dict:
         from facility.summary import emulation_metrics
@@ -386,3 +393,9 @@ def _port_channels():
     from facility.passivity.port import PORT_CHANNELS
 
     return PORT_CHANNELS
+
+
+def _beta_channels():
+    from facility.passivity.port import BETA_CHANNELS
+
+    return BETA_CHANNELS
