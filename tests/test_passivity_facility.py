@@ -117,3 +117,32 @@ def test_passive_integrator_records_its_correction_only_when_on(tmp_path):
     assert (e > 0).sum() > 10  # the tumble gives the correction something to do
     assert (e[beta < 1.0] > 0).all() and (beta[e == 0.0] == 1.0).all()  # (e ~ 1e-20 rounds beta to 1)
     assert e.sum() < 1e-9  # at 1 ms and these rates the excess is tiny (section 8: ~1e-14 J a step)
+
+
+@pytest.mark.parametrize("period,delay", [(12, 0), (12, 3)])
+def test_in_flight_reserve_keeps_the_port_energy_within_its_derived_bound(tmp_path, period, delay):
+    """facility.passivity.reserve_in_flight (docs/passivity.md section 2b): E >= -B at every step.
+
+    B, from the trace, independent of the controller: the residual a first-order reserve
+    -F d leaves on a linear spring, k |d|^2 / 2 (d = x_c - x_r, the commanded, not yet rendered
+    displacement), plus the one rendered step the observer learns a step late, |F v_r| h.
+    Without the reserve E dips to minus the whole energy in flight (several times B).
+    """
+    k = 1e4
+    over = {"facility.kuka_period_cycles": period, "facility.kuka_delay_periods": delay,
+            "facility.passivity.delay": True, "client.bumper.stiffness_N_per_m": k}
+    s0, tr0 = _run(tmp_path / "plain", **over)
+    s, tr = _run(tmp_path / "reserve", **over, **{"facility.passivity.reserve_in_flight": True})
+    F = np.stack([tr[f"bumper_f{a}"] for a in "xyz"], 1)
+    x_c = np.stack([tr[f"client_pos_{a}"] for a in "xyz"], 1)
+    x_r = np.stack([tr[f"lab_client_pos_{a}"] for a in "xyz"], 1)
+    h = 1e-3
+    v_r = np.gradient(x_r, h, axis=0)
+    contact = np.linalg.norm(F, axis=1) > 0
+    bound = (0.5 * k * (np.linalg.norm(x_c - x_r, axis=1)[contact] ** 2).max()
+             + h * np.abs((F * v_r).sum(1)).max())
+    E, E0 = tr["port_energy_J"], tr0["port_energy_J"]
+    assert E.min() >= -bound, (E.min(), bound)
+    assert E0.min() < -2.0 * bound  # the plain controller lets the energy in flight through
+    assert E[-1] >= -1e-9
+    assert abs(s["energy"]["restitution"] - 1.0) < 5e-3  # still the orbit's (e = 0.999998)

@@ -194,7 +194,7 @@ class ClientSide:
             flange_wrench_to_com_into(self._R_il, self._d_site_mat, self._p_s_com, self.ft.compensated, self.dt_s,
                                       self._R_is, self._r_i, self.wrench_com_i, self.contact_impulse_Ns)
             if self.passivity is not None:  # adds the damping force to wrench_com_i[:3]
-                self.passivity.step(self.wrench_com_i, self.virtual.linvel_mps, self.lab_pos)
+                self.passivity.step(self.wrench_com_i, self.virtual.linvel_mps, self.lab_pos, self.virtual.pos_m)
             self.virtual.step(self.wrench_com_i)
         self._k += 1
         if self.gripper is not None:

@@ -52,8 +52,10 @@ class ClientPort:
     """The client F/T port's observer (and controller if ``active``), preallocated."""
 
     def __init__(self, mass_kg: float, dt_s: float, active: bool, alpha_max: float, v_floor_mps: float,
-                 max_emulation_energy_J: float | None) -> None:
+                 max_emulation_energy_J: float | None, reserve_in_flight: bool = False) -> None:
         self.h = float(dt_s)
+        self.reserve_in_flight = bool(reserve_in_flight)
+        self._reserve = np.zeros(3)
         self.b = self.h / (2.0 * mass_kg)
         self.pc = DelayPassivity(3, dt_s, self.b, alpha_max, v_floor_mps, active)
         self.max_emulation_energy_J = max_emulation_energy_J
@@ -71,7 +73,10 @@ class ClientPort:
     def energy_J(self) -> float:
         return float(self.pc.energy_J.sum())
 
-    def step(self, wrench_com_i: np.ndarray, v_mps: np.ndarray, lab_pos_m: np.ndarray) -> None:
+    def step(self, wrench_com_i: np.ndarray, v_mps: np.ndarray, lab_pos_m: np.ndarray,
+             pos_m: np.ndarray | None = None) -> None:
+        """One cycle: observe, act (module docstring); ``pos_m`` the virtual client's position
+        (inertial, before this step), needed only with ``reserve_in_flight``."""
         F = wrench_com_i[:3]
         np.multiply(F, self.b, out=self._v_c)
         self._v_c += v_mps
@@ -83,7 +88,23 @@ class ClientPort:
             self._p_r *= self._F_prev / self.h
             self._p_prev[:] = lab_pos_m
         self._F_prev[:] = F
-        u = self.pc.step(F, self._v_c, self._p_r)
+        if self.reserve_in_flight:
+            # The energy in flight (docs/passivity.md, section 2b): the displacement the virtual
+            # client has commanded and the KUKA has not rendered yet, x_c - x_r, is committed
+            # (RSI delay periods, interpolation, servo); against F it will put F (x_c - x_r) into
+            # the port's E. Where that is negative (energy owed to the environment) the
+            # controller keeps it in reserve: it drives E to R = max(-F (x_c - x_r), 0), not to 0.
+            R = self._reserve
+            np.subtract(pos_m, lab_pos_m, out=R)
+            R *= F
+            np.negative(R, out=R)
+            np.maximum(R, 0.0, out=R)
+            E = self.pc.energy_J
+            E -= R
+            u = self.pc.step(F, self._v_c, self._p_r)
+            E += R
+        else:
+            u = self.pc.step(F, self._v_c, self._p_r)
         F += u
 
     def violation(self) -> float | None:
@@ -102,4 +123,5 @@ def make_client_port(cfg, mass_kg: float, dt_s: float) -> ClientPort | None:
     """The port of a ``facility.passivity`` block, or None when it asks for nothing."""
     if cfg is None or not (cfg.observe or cfg.delay):
         return None
-    return ClientPort(mass_kg, dt_s, cfg.delay, cfg.alpha_max_Ns_per_m, cfg.v_floor_mps, cfg.max_emulation_energy_J)
+    return ClientPort(mass_kg, dt_s, cfg.delay, cfg.alpha_max_Ns_per_m, cfg.v_floor_mps, cfg.max_emulation_energy_J,
+                      cfg.reserve_in_flight)
