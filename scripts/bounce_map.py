@@ -33,10 +33,12 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 SWEEP = REPO / "scenarios" / "sweeps" / "bounce_map.yaml"
 SWEEP_HIL = REPO / "scenarios" / "sweeps" / "bounce_map_hil.yaml"
+SWEEP_HIL_RESERVE = REPO / "scenarios" / "sweeps" / "bounce_map_hil_reserve.yaml"
 H_S = 1e-3
 V0_MPS = 0.05  # bounce_1d_sim's approach speed
 MASS_KG = 200.0  # bounce_1d_sim's client
 DELAY_STEPS = (0, 1, 4, 12, 24, 36, 48)
+BW_EDGE = {10.0: "tab:orange", 15.0: "k", 25.0: "tab:cyan"}  # facility points' edge colour by servo bandwidth
 
 
 def collect(rows: list[dict]) -> list[dict]:
@@ -69,21 +71,34 @@ def collect(rows: list[dict]) -> list[dict]:
 
 
 def collect_facility(rows: list[dict], cells: list[dict]) -> None:
-    """The facility's points into each (k, c) cell: period, passivity, identified delay, restitution."""
+    """The facility's points into each (k, c) cell: period, delay, servo bandwidth, passivity, result."""
     for c in cells:
         c["facility"] = []
     for r in rows:
-        k, c_ = r["client.bumper.stiffness_N_per_m"], r["client.bumper.damping_Ns_per_m"]
+        k, c_ = r["client.bumper.stiffness_N_per_m"], r.get("client.bumper.damping_Ns_per_m", 0.0)
         cell = next(c for c in cells if c["k_N_per_m"] == k and c["c_Ns_per_m"] == c_)
         tau = r.get("energy.identified_loop_delay_s")
         cell["facility"].append({"period_cycles": r["facility.kuka_period_cycles"],
+                                 "delay_periods": r.get("facility.kuka_delay_periods", 0),
+                                 "bandwidth_hz": r.get("facility.kuka_servo.bandwidth_hz", 15.0),
                                  "passivity": bool(r["facility.passivity.delay"]), "status": r["status"],
+                                 "reserve": bool(r.get("reserve", False)),
                                  "run_status": r.get("run_status"), "tau_id_s": tau,
+                                 "stop": (None if r.get("run_status") != "safety_stop" else
+                                          "energy" if "emulation energy" in str(r.get("error", "")) else
+                                          str(r.get("error", "")).split(":")[1].strip() if ":" in str(r.get("error", "")) else "other"),
                                  "tau_plot_s": None if tau is None else max(tau - H_S, 0.0),
                                  "e": r.get("energy.restitution"),
                                  "kinetic_energy_out_J": r.get("energy.kinetic_energy_out_J"),
                                  "port_energy_min_J": r.get("energy.port_energy_min_J"),
+                                 "emulation_energy_J": r.get("energy.emulation_energy_J"),
                                  "peak_force_N": r.get("energy.peak_force_N")})
+
+
+def loop_delay_s(q: dict) -> float:
+    """The loop delay of a facility case as derived (docs/passivity.md section 5): (D + 1) P, for
+    cases without a fitted one (a run stopped before its bounce ended)."""
+    return (q["delay_periods"] + 1) * q["period_cycles"] * H_S
 
 
 def plot(cells: list[dict], path: Path) -> None:
@@ -95,8 +110,10 @@ def plot(cells: list[dict], path: Path) -> None:
     ks = sorted({c["k_N_per_m"] for c in cells})
     cs = sorted({c["c_Ns_per_m"] for c in cells})
     colors = dict(zip(cs, ("tab:red", "tab:blue", "tab:green", "tab:purple")))
-    fig, axes = plt.subplots(1, len(ks), figsize=(5.0 * len(ks), 4.4), sharey=False)
+    fig, axes = plt.subplots(1, len(ks), figsize=(6.0 * len(ks), 5.2), sharey=False)
     for ax, k in zip(np.atleast_1d(axes), ks):
+        ytop = min(3.0, max(max(c["line_e"]) for c in cells if c["k_N_per_m"] == k) * 1.05)
+        seen, stopped = set(), set()
         for cell in (c for c in cells if c["k_N_per_m"] == k):
             col = colors[cell["c_Ns_per_m"]]
             lab = f"c = {cell['c_Ns_per_m']:g} N s/m"
@@ -107,12 +124,22 @@ def plot(cells: list[dict], path: Path) -> None:
             ax.plot(tau, [p["e_on"] for p in cell["points"]], "x", color=col, ms=7,
                     label="sampled loop, passivity on" if cell["c_Ns_per_m"] == cs[0] else None)
             for q in cell.get("facility", []):
-                if q["e"] is None or q["tau_plot_s"] is None:
+                bw = q.get("bandwidth_hz", 15.0)
+                if q["e"] is None or q["tau_plot_s"] is None:  # stopped by a safety rule: drawn at the top
+                    energy = q.get("stop") == "energy"
+                    lab = (f"facility {'on + reserve' if q['reserve'] else 'on' if q['passivity'] else 'off'}: stop, "
+                           + ("energy rule" if energy else "other rule (table)"))
+                    ax.plot([(loop_delay_s(q) - H_S) * 1e3], [ytop * (0.97 if not q["passivity"] else 0.92)],
+                            "v" if not q["passivity"] else "^", color="k" if energy else "0.6", mfc="none", ms=7,
+                            label=lab if lab not in stopped else None)
+                    stopped.add(lab)
                     continue
-                first = cell["c_Ns_per_m"] == cs[0] and q["period_cycles"] == 1
-                ax.plot([q["tau_plot_s"] * 1e3], [q["e"]], "^" if q["passivity"] else "s", color=col, ms=7,
-                        mec="k", mew=0.6, label=(("facility, passivity on" if q["passivity"] else "facility, off")
-                                                 if first else None))
+                key = (q["passivity"], q["reserve"], bw)
+                name = "on + reserve" if q["reserve"] else "on" if q["passivity"] else "off"
+                ax.plot([q["tau_plot_s"] * 1e3], [q["e"]], "D" if q["reserve"] else "^" if q["passivity"] else "s",
+                        color=col, ms=5 if q["reserve"] else 6, mec=BW_EDGE.get(bw, "k"), mew=0.9, alpha=0.8,
+                        label=(f"facility {name}, servo {bw:g} Hz" if key not in seen else None))
+                seen.add(key)
             if cell["e_orbit_truth"] is not None:
                 ax.plot([0.0], [cell["e_orbit_truth"]], "*", color="k", ms=11,
                         label="orbit truth (bounce_1d_sim)" if cell["c_Ns_per_m"] == cs[0] else None)
@@ -120,9 +147,9 @@ def plot(cells: list[dict], path: Path) -> None:
         ax.set_title(f"k = {k:.0e} N/m, m = {MASS_KG:g} kg")
         ax.set_xlabel("loop delay tau [ms]")
         ax.set_ylabel("restitution e (exit / entry speed)")
-        ax.set_ylim(0.0, min(3.0, max(max(c["line_e"]) for c in cells if c["k_N_per_m"] == k) * 1.05))
+        ax.set_ylim(0.0, ytop)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left")
+        ax.legend(fontsize=6, loc="upper left", ncol=2, framealpha=0.6)
     fig.suptitle("Delayed bounce: closed form (lines), sampled 1 kHz loop off (o) / on (x), "
                  "facility off (filled square) / on (filled triangle), orbit truth (*)", fontsize=10)
     fig.tight_layout()
@@ -135,7 +162,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="runs/bounce_map", help="sweep folder (default runs/bounce_map)")
     p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p.add_argument("--plot", default=str(REPO / "docs" / "bounce_map.png"), help="figure path (PNG)")
-    p.add_argument("--facility", action="store_true", help="also run bounce_map_hil (the facility's points, 54 cases)")
+    p.add_argument("--facility", action="store_true", help="also run bounce_map_hil (the facility's points, 216 cases)")
     args = p.parse_args(argv)
 
     from facility.sweep.runner import run_sweep
@@ -151,8 +178,12 @@ def main(argv=None) -> int:
     if args.facility:
         t1 = time.perf_counter()
         hil = run_sweep(load_sweep(SWEEP_HIL), out / "hil", workers=args.workers)
+        res = run_sweep(load_sweep(SWEEP_HIL_RESERVE), out / "hil_reserve", workers=args.workers)
         hil_s = time.perf_counter() - t1
-        collect_facility(hil.rows, cells)
+        for r in res.rows:  # the in-flight reserve's cases: compensated, marked as such
+            r["facility.passivity.delay"] = True
+            r["reserve"] = True
+        collect_facility(hil.rows + res.rows, cells)
     (out / "bounce_map.json").write_text(json.dumps({"h_s": H_S, "v0_mps": V0_MPS, "mass_kg": MASS_KG,
                                                      "cells": cells}, indent=2) + "\n")
     plot(cells, Path(args.plot))
@@ -169,25 +200,38 @@ def main(argv=None) -> int:
     print(f"sweep: {n} cases, {result.ran} run, {result.reused} reused, {sweep_s:.1f} s "
           f"({60.0 * result.ran / sweep_s if result.ran else float('nan'):.1f} cases/min)")
     if hil is not None:
-        print("| k [N/m] | c [N s/m] | e orbit truth | period [ms] | passivity | status | tau_id [ms] | e facility | "
-              "e closed form at tau_id - h | energy created [mJ] | peak force [N] |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|")
+        print("| k [N/m] | c [N s/m] | e orbit truth | period [ms] | delay [periods] | servo [Hz] | passivity | "
+              "status | tau_id [ms] | e facility | e closed form at tau_id - h | energy created [mJ] | "
+              "port E min [mJ] | peak force [N] |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
         from facility.passivity import analysis as an
 
         for c in cells:
             ke_t = 0.5 * MASS_KG * V0_MPS ** 2 * (c["e_orbit_truth"] or 0.0) ** 2
-            for q in c["facility"]:
+            for q in sorted(c["facility"], key=lambda q: (q["period_cycles"], q["delay_periods"],
+                                                          q["bandwidth_hz"], q["passivity"], q["reserve"])):
                 pred = "-" if q["tau_plot_s"] is None else f"{an.delayed_restitution(MASS_KG, c['k_N_per_m'], c['c_Ns_per_m'], q['tau_plot_s']):.4f}"
                 e = "-" if q["e"] is None else f"{q['e']:.4f}"
                 tau = "-" if q["tau_id_s"] is None else f"{q['tau_id_s'] * 1e3:.2f}"
-                gen = "-" if q["kinetic_energy_out_J"] is None else f"{(q['kinetic_energy_out_J'] - ke_t) * 1e3:.3g}"
+                if q["kinetic_energy_out_J"] is not None and q["e"] is not None:
+                    gen = f"{(q['kinetic_energy_out_J'] - ke_t) * 1e3:.3g}"
+                elif q["emulation_energy_J"] is not None:
+                    gen = f">{q['emulation_energy_J'] * 1e3:.3g} (observer, at the stop)"
+                else:
+                    gen = "-"
                 pk = "-" if q["peak_force_N"] is None else f"{q['peak_force_N']:.1f}"
+                pe = "-" if q["port_energy_min_J"] is None else f"{q['port_energy_min_J'] * 1e3:.3g}"
                 print(f"| {c['k_N_per_m']:.0e} | {c['c_Ns_per_m']:g} | {c['e_orbit_truth']:.6f} | {q['period_cycles']} | "
-                      f"{'on' if q['passivity'] else 'off'} | {q['run_status']} | {tau} | {e} | {pred} | {gen} | {pk} |")
-        print(f"facility sweep: {len(hil.rows)} cases, {hil.ran} run, {hil.reused} reused, {hil_s:.1f} s "
-              f"({60.0 * hil.ran / hil_s if hil.ran else float('nan'):.1f} cases/min)")
+                      f"{q['delay_periods']} | {q['bandwidth_hz']:g} | {'on+reserve' if q['reserve'] else 'on' if q['passivity'] else 'off'} | "
+                      f"{q['run_status'] if q.get('stop') in (None, 'energy') else q['stop']} | {tau} | {e} | {pred} | {gen} | {pe} | {pk} |")
+        n_ran = hil.ran + res.ran
+        print(f"facility sweeps: {len(hil.rows) + len(res.rows)} cases, {n_ran} run, {hil.reused + res.reused} reused, "
+              f"{hil_s:.1f} s ({60.0 * n_ran / hil_s if n_ran else float('nan'):.1f} cases/min)")
     print(f"wrote {out / 'bounce_map.json'} and {args.plot}")
-    return 0 if all(r["status"] == "ok" for r in result.rows) else 1
+    # The facility's sweep stops its unstable cases on purpose (the energy rule): only the orbit's
+    # sweep, and a facility case that failed other than by a safety stop, fail the script.
+    bad = [r for r in (hil.rows + res.rows if hil is not None else []) if r["status"] != "ok" and r.get("run_status") != "safety_stop"]
+    return 0 if all(r["status"] == "ok" for r in result.rows) and not bad else 1
 
 
 if __name__ == "__main__":

@@ -146,3 +146,16 @@ def test_in_flight_reserve_keeps_the_port_energy_within_its_derived_bound(tmp_pa
     assert E0.min() < -2.0 * bound  # the plain controller lets the energy in flight through
     assert E[-1] >= -1e-9
     assert abs(s["energy"]["restitution"] - 1.0) < 5e-3  # still the orbit's (e = 0.999998)
+
+
+def test_delay_damping_on_a_servicer_contact_keeps_the_total_momentum(tmp_path):
+    """contact_push_hil with the delay controller: its damping u on the virtual client is a force
+    between the two virtual bodies, -u on the servicer's base wrench (docs/passivity.md 7b), so the
+    virtual servicer + client's linear momentum stays put (without the reaction it drifted by
+    0.064 N s, 14 % of the 0.45 N s exchanged: the servicer base 6.6 % off the orbit's)."""
+    scn = load_scenario(SCENARIO_DIR / "contact_push_hil.yaml", {"duration_s": 4.0, "facility.passivity.delay": True})
+    s = run_scenario(scn, tmp_path, handle_sigint=False)
+    total = s["momentum"]["total"]
+    assert s["status"] == "ok" and total["peak_exchanged_momentum_Ns"] > 0.3
+    # a step late: the last steps' u (|u| h, ~1e-3 N s here) is still in flight, not a drift
+    assert total["relative_linear_drift"] < 0.01, total

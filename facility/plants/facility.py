@@ -143,6 +143,12 @@ class FacilityPlant(MujocoPlant):
         self._port = None if self.client is None else self.client.passivity  # issue 13: the client F/T port
         # issue 13 item 3: facility.passivity.integrator -> columns passivity_beta_J, passivity_beta
         self._passive_integrator = self.client is not None and self.client.virtual.integrator == "passive"
+        # The delay controller's damping u on the virtual client is a force between the two virtual
+        # bodies when the contact is between them (no bumper fixed in inertial space): its reaction
+        # -u goes to the servicer's base wrench, a step late (the servicer integrates first), so the
+        # total momentum stays the orbit's (docs/passivity.md section 7b).
+        self._pc_react = (self._port is not None and self._port.pc.active == 1 and self.bumper is None
+                          and self._wrench_i is not None and self.ft is not None)  # ft.read rewrites it each cycle
         self._energy_rule_armed = True
         # Fault injection (facility.faults): None without runtime faults, and every hook is skipped.
         tool_site = m.site(LWR_PREFIX + TOOL_SITE).id
@@ -264,6 +270,8 @@ class FacilityPlant(MujocoPlant):
         return meas
 
     def base_state(self, meas: Measurement, t_s: float) -> ServicerState:
+        if self._pc_react:  # the reaction of last step's damping on the client (force at the tool point)
+            self._wrench_i[:3] -= self._port.pc.force_N
         self._state = self.integrator.step(meas.q_rad, meas.qd_radps, self._wrench_i)
         if self.client is not None:  # the virtual client from the flange wrench; the gripper
             self.client.advance(self.model, self.data)
