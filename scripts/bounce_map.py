@@ -110,7 +110,7 @@ def plot(cells: list[dict], path: Path) -> None:
     ks = sorted({c["k_N_per_m"] for c in cells})
     cs = sorted({c["c_Ns_per_m"] for c in cells})
     colors = dict(zip(cs, ("tab:red", "tab:blue", "tab:green", "tab:purple")))
-    fig, axes = plt.subplots(1, len(ks), figsize=(6.0 * len(ks), 5.2), sharey=False)
+    fig, axes = plt.subplots(1, len(ks), figsize=(6.0 * len(ks), 6.4), sharey=False)
     for ax, k in zip(np.atleast_1d(axes), ks):
         ytop = min(3.0, max(max(c["line_e"]) for c in cells if c["k_N_per_m"] == k) * 1.05)
         seen, stopped = set(), set()
@@ -149,10 +149,18 @@ def plot(cells: list[dict], path: Path) -> None:
         ax.set_ylabel("restitution e (exit / entry speed)")
         ax.set_ylim(0.0, ytop)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6, loc="upper left", ncol=2, framealpha=0.6)
-    fig.suptitle("Delayed bounce: closed form (lines), sampled 1 kHz loop off (o) / on (x), "
-                 "facility off (filled square) / on (filled triangle), orbit truth (*)", fontsize=10)
-    fig.tight_layout()
+
+    handles, labels = {}, []
+    for ax in np.atleast_1d(axes):  # one legend for the three panels, below them
+        for h_, l_ in zip(*ax.get_legend_handles_labels()):
+            if l_ not in handles:
+                handles[l_] = h_
+                labels.append(l_)
+    fig.suptitle("Delayed bounce: closed form (lines), sampled 1 kHz loop off (o) / on (x), facility off (square) / "
+                 "on (triangle) / on + in-flight reserve (diamond) at tau_id - h, orbit truth (*); open: stopped",
+                 fontsize=10)
+    fig.tight_layout(rect=(0, 0.2, 1, 1))
+    fig.legend([handles[l_] for l_ in labels], labels, loc="lower center", ncol=5, fontsize=7, frameon=False)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
 

@@ -4,7 +4,7 @@
 
 The orbit run gets the facility's arm (flexible joints, Stribeck gear friction: the
 comparison measures the emulation, not the arm model; docs/contact.md, "Facility vs orbit").
-Prints one markdown row per run: the client's velocity after contact (and its distance from the
+Prints one markdown row per run: the client's velocity after contact (capture: at the end) (and its distance from the
 orbit's, % of the orbit's speed), the servicer base's largest displacement (and % vs orbit), the
 impulse, how often the contact flag toggles, the client port's smallest E, the status.
 """
@@ -38,7 +38,7 @@ def run(path: str, over: dict, out: Path) -> tuple[dict, dict]:
 
 def row(name: str, s: dict, tr: dict, ref: tuple | None) -> tuple:
     c = s.get("contact", {})
-    v = np.array(c.get("client_linvel_after_mps", [np.nan] * 3))
+    v = np.array(c.get("client_linvel_after_mps") or [tr[f"client_linvel_{a}"][-1] for a in "xyz"])
     b = np.stack([tr[f"base_pos_{a}"] for a in "xyz"], 1)
     base = float(np.linalg.norm(b - b[0], axis=1).max())
     flag = next((tr[k] for k in ("in_contact", "contact_flag") if k in tr), None)
@@ -52,6 +52,15 @@ def row(name: str, s: dict, tr: dict, ref: tuple | None) -> tuple:
         db = f"{(base - b0) / b0 * 100:+.2f} %"
     print(f"| {name} | ({', '.join(f'{x * 1e3:.3f}' for x in v)}) | {dv} | {base * 1e3:.2f} | {db} | "
           f"{c.get('impulse_Ns', float('nan')):.4f} | {toggles} | {e_min * 1e3:.3g} | {s['status']} |")
+    if name.startswith("facility") or "total" in s.get("momentum", {}):
+        tot = s.get("momentum", {}).get("total", {})
+        em = s.get("emulation", {})
+        w = [tr[f"client_angvel_{a}"][-1] for a in "xyz"]
+        print(f"|   | total momentum drift {tot.get('max_linear_drift_Ns', float('nan')):.2g} N s, "
+              f"{tot.get('max_angular_drift_Nms', float('nan')):.2g} N m s; client angvel at the end "
+              f"({', '.join(f'{np.degrees(x):.4f}' for x in w)}) deg/s; emulation error max client "
+              f"{em.get('max_client_position_error_m', float('nan')) * 1e3:.3f} mm / "
+              f"{em.get('max_client_orientation_error_deg', float('nan')):.4f} deg |||||||")
     return v, base
 
 

@@ -11,9 +11,9 @@ set:
   facility.passivity.delay: true
   facility.passivity.reserve_in_flight: true
   facility.passivity.max_emulation_energy_J: 0.25
-  facility.kuka_period_cycles: 12
 
 grid:
+  facility.kuka_period_cycles: [12]
   facility.kuka_delay_periods: [0, 1, 2, 3]
   facility.kuka_servo.bandwidth_hz: [10.0, 15.0, 25.0]
   client.bumper.stiffness_N_per_m: [1.0e4, 1.0e5]
