@@ -77,8 +77,10 @@ def test_trace_schema_documents_issue_13_columns():
     from facility.passivity.port import PORT_CHANNELS
 
     doc = (SCENARIO_DIR.parent / "docs" / "trace_schema.md").read_text()
-    for col in BUMPER_CHANNELS + PORT_CHANNELS:
-        stem = col if col in ("bumper_penetration_m", "port_energy_J") else col.rsplit("_", 1)[0]
+    from facility.passivity.port import BETA_CHANNELS
+
+    for col in BUMPER_CHANNELS + PORT_CHANNELS + BETA_CHANNELS:
+        stem = col if col in ("bumper_penetration_m", "port_energy_J", "passivity_beta_J", "passivity_beta") else col.rsplit("_", 1)[0]
         assert stem in doc, col
     assert "energy.port_energy_min_J" in doc and "identified_loop_delay_s" in doc
 
@@ -98,3 +100,62 @@ def test_integrator_switch_selects_the_passive_integrator():
     off = build(load_scenario(HIL))
     assert on.plant.client.virtual.integrator == "passive" and off.plant.client.virtual.integrator == "midpoint"
     assert on.plant.client.passivity is None  # the integrator alone runs no delay observer
+
+
+def test_passive_integrator_records_its_correction_only_when_on(tmp_path):
+    """passivity_beta_J / passivity_beta: the energy the passive integrator removed and its L scale.
+
+    A tumbling client (0.05, 0.02 rad/s) makes the midpoint rule's rotational excess positive on
+    some steps (docs/passivity.md section 8): there, and only there, beta_J > 0 and beta <= 1.
+    """
+    spin = {"client.angvel_radps": [0.0, 0.05, 0.02]}
+    _, off = _run(tmp_path / "off", **spin)
+    assert "passivity_beta_J" not in off and "passivity_beta" not in off
+    _, on = _run(tmp_path / "on", **spin, **{"facility.passivity.integrator": True})
+    e, beta = on["passivity_beta_J"], on["passivity_beta"]
+    assert (e >= 0).all() and (beta <= 1).all() and (beta > 0).all()
+    assert (e > 0).sum() > 10  # the tumble gives the correction something to do
+    assert (e[beta < 1.0] > 0).all() and (beta[e == 0.0] == 1.0).all()  # (e ~ 1e-20 rounds beta to 1)
+    assert e.sum() < 1e-9  # at 1 ms and these rates the excess is tiny (section 8: ~1e-14 J a step)
+
+
+@pytest.mark.parametrize("period,delay", [(12, 0), (12, 3)])
+def test_in_flight_reserve_keeps_the_port_energy_within_its_derived_bound(tmp_path, period, delay):
+    """facility.passivity.reserve_in_flight (docs/passivity.md section 2b): E >= -B at every step.
+
+    B, from the trace, independent of the controller: the residual a first-order reserve
+    -F d leaves on a linear spring, k |d|^2 / 2 (d = x_c - x_r, the commanded, not yet rendered
+    displacement), plus the one rendered step the observer learns a step late, |F v_r| h.
+    Without the reserve E dips to minus the whole energy in flight (several times B).
+    """
+    k = 1e4
+    over = {"facility.kuka_period_cycles": period, "facility.kuka_delay_periods": delay,
+            "facility.passivity.delay": True, "client.bumper.stiffness_N_per_m": k}
+    s0, tr0 = _run(tmp_path / "plain", **over)
+    s, tr = _run(tmp_path / "reserve", **over, **{"facility.passivity.reserve_in_flight": True})
+    F = np.stack([tr[f"bumper_f{a}"] for a in "xyz"], 1)
+    x_c = np.stack([tr[f"client_pos_{a}"] for a in "xyz"], 1)
+    x_r = np.stack([tr[f"lab_client_pos_{a}"] for a in "xyz"], 1)
+    h = 1e-3
+    v_r = np.gradient(x_r, h, axis=0)
+    contact = np.linalg.norm(F, axis=1) > 0
+    bound = (0.5 * k * (np.linalg.norm(x_c - x_r, axis=1)[contact] ** 2).max()
+             + h * np.abs((F * v_r).sum(1)).max())
+    E, E0 = tr["port_energy_J"], tr0["port_energy_J"]
+    assert E.min() >= -bound, (E.min(), bound)
+    assert E0.min() < -2.0 * bound  # the plain controller lets the energy in flight through
+    assert E[-1] >= -1e-9
+    assert abs(s["energy"]["restitution"] - 1.0) < 5e-3  # still the orbit's (e = 0.999998)
+
+
+def test_delay_damping_on_a_servicer_contact_keeps_the_total_momentum(tmp_path):
+    """contact_push_hil with the delay controller: its damping u on the virtual client is a force
+    between the two virtual bodies, -u on the servicer's base wrench (docs/passivity.md 7b), so the
+    virtual servicer + client's linear momentum stays put (without the reaction it drifted by
+    0.064 N s, 14 % of the 0.45 N s exchanged: the servicer base 6.6 % off the orbit's)."""
+    scn = load_scenario(SCENARIO_DIR / "contact_push_hil.yaml", {"duration_s": 4.0, "facility.passivity.delay": True})
+    s = run_scenario(scn, tmp_path, handle_sigint=False)
+    total = s["momentum"]["total"]
+    assert s["status"] == "ok" and total["peak_exchanged_momentum_Ns"] > 0.3
+    # a step late: the last steps' u (|u| h, ~1e-3 N s here) is still in flight, not a drift
+    assert total["relative_linear_drift"] < 0.01, total
