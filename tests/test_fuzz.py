@@ -450,6 +450,11 @@ def test_a_valid_scenario_runs_to_ok_or_a_safety_stop(workdir, case):
     assert "Traceback" not in stdout + stderr, stderr
     summary = json.loads((out / "summary.json").read_text()) if (out / "summary.json").exists() else {}
     status = summary.get("status")
+    if rc == 3 and not out.exists():  # refused before the start by the feasibility check: one line, nothing written
+        event("exit 3, refused before the start")
+        lines = [ln for ln in stdout.splitlines() if "SAFETY STOP" in ln]
+        assert len(lines) == 1 and "[kuka_feasibility]" in lines[0], (case.what, stdout[-300:])
+        return
     event(f"exit {rc}, status {str(status)[:40]}")
     assert rc in (0, 3) and status in ("ok", "safety_stop"), (
         f"{case.what}: exit {rc}, status {status!r}, stderr {stderr.strip()[-300:]!r}")
