@@ -26,6 +26,22 @@ def quat_angle_deg(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
     return np.rad2deg(2.0 * np.arctan2(np.linalg.norm(v, axis=1), np.abs(w)))
 
 
+def quat_rows_to_matrices(qw, qx, qy, qz) -> np.ndarray:
+    """Rotation matrices (n, 3, 3) of unit quaternions given as four columns (wxyz): body -> frame."""
+    qw, qx, qy, qz = (np.asarray(q, float) for q in (qw, qx, qy, qz))
+    R = np.empty((len(qw), 3, 3))
+    R[:, 0, 0] = 1 - 2 * (qy * qy + qz * qz)
+    R[:, 0, 1] = 2 * (qx * qy - qz * qw)
+    R[:, 0, 2] = 2 * (qx * qz + qy * qw)
+    R[:, 1, 0] = 2 * (qx * qy + qz * qw)
+    R[:, 1, 1] = 1 - 2 * (qx * qx + qz * qz)
+    R[:, 1, 2] = 2 * (qy * qz - qx * qw)
+    R[:, 2, 0] = 2 * (qx * qz - qy * qw)
+    R[:, 2, 1] = 2 * (qy * qz + qx * qw)
+    R[:, 2, 2] = 1 - 2 * (qx * qx + qy * qy)
+    return R
+
+
 def _window_max(t: np.ndarray, x: np.ndarray, lo: float, hi: float) -> float | None:
     sel = (t >= lo - 1e-12) & (t <= hi + 1e-12)
     return float(x[sel].max()) if sel.any() else None

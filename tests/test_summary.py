@@ -126,3 +126,18 @@ def test_timing_metrics():
     assert m["real_time_factor"] == pytest.approx(2.0)
     assert m["cycle_us_p50"] == pytest.approx(50.5)
     assert m["cycle_us_p99"] == pytest.approx(99.01)
+
+
+def test_quaternion_rows_give_mujocos_rotation_matrices():
+    import mujoco
+
+    from facility.summary import quat_rows_to_matrices
+
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(20, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    R = quat_rows_to_matrices(*q.T)
+    for qi, Ri in zip(q, R):
+        ref = np.zeros(9)
+        mujoco.mju_quat2Mat(ref, qi)
+        assert np.allclose(Ri, ref.reshape(3, 3), atol=1e-15)

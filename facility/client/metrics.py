@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from facility.summary import quat_angle_deg
+from facility.summary import quat_angle_deg, quat_rows_to_matrices
 
 __all__ = ["contact_metrics", "client_momentum", "total_momentum_metrics", "emulation_client_metrics"]
 
@@ -97,20 +97,9 @@ def client_momentum(trace: dict, mass_kg: float, inertia_kgm2) -> tuple[np.ndarr
     """The client's linear momentum [N s] and angular momentum about the inertial origin
     [N m s] per row, inertial axes, and its COM [m]: P = m v, L = R I R^T w + c x P."""
     c = _cols(trace, "client_pos", "xyz")
-    qw, qx, qy, qz = (trace[f"client_quat_{a}"] for a in "wxyz")
     v = _cols(trace, "client_linvel", "xyz")
     w = _cols(trace, "client_angvel", "xyz")
-    n = len(c)
-    R = np.empty((n, 3, 3))
-    R[:, 0, 0] = 1 - 2 * (qy * qy + qz * qz)
-    R[:, 0, 1] = 2 * (qx * qy - qz * qw)
-    R[:, 0, 2] = 2 * (qx * qz + qy * qw)
-    R[:, 1, 0] = 2 * (qx * qy + qz * qw)
-    R[:, 1, 1] = 1 - 2 * (qx * qx + qz * qz)
-    R[:, 1, 2] = 2 * (qy * qz - qx * qw)
-    R[:, 2, 0] = 2 * (qx * qz - qy * qw)
-    R[:, 2, 1] = 2 * (qy * qz + qx * qw)
-    R[:, 2, 2] = 1 - 2 * (qx * qx + qy * qy)
+    R = quat_rows_to_matrices(*(trace[f"client_quat_{a}"] for a in "wxyz"))  # client -> inertial
     w_b = np.einsum("nji,nj->ni", R, w)
     L = np.einsum("nij,nj->ni", R, np.asarray(inertia_kgm2, float) * w_b)
     P = mass_kg * v

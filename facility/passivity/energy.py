@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from facility.summary import quat_rows_to_matrices
+
 __all__ = ["port_work_J", "port_work_from_velocity_J", "client_kinetic_energy_J", "restitution",
            "truth_energy_block", "emulation_energy_J", "contact_rows", "facility_energy_block",
            "facility_bounce_energy_block"]
@@ -51,17 +53,7 @@ def client_kinetic_energy_J(trace: dict, mass_kg: float, inertia_kgm2) -> np.nda
     """The client's kinetic energy per row [J]: m |v|^2 / 2 + w_b^T I w_b / 2 (w_b in body axes)."""
     v = _cols(trace, "client_linvel_")
     w = _cols(trace, "client_angvel_")
-    qw, qx, qy, qz = (np.asarray(trace[f"client_quat_{a}"], float) for a in "wxyz")
-    R = np.empty((len(qw), 3, 3))  # client -> inertial, from the quaternion (wxyz)
-    R[:, 0, 0] = 1 - 2 * (qy * qy + qz * qz)
-    R[:, 0, 1] = 2 * (qx * qy - qz * qw)
-    R[:, 0, 2] = 2 * (qx * qz + qy * qw)
-    R[:, 1, 0] = 2 * (qx * qy + qz * qw)
-    R[:, 1, 1] = 1 - 2 * (qx * qx + qz * qz)
-    R[:, 1, 2] = 2 * (qy * qz - qx * qw)
-    R[:, 2, 0] = 2 * (qx * qz - qy * qw)
-    R[:, 2, 1] = 2 * (qy * qz + qx * qw)
-    R[:, 2, 2] = 1 - 2 * (qx * qx + qy * qy)
+    R = quat_rows_to_matrices(*(trace[f"client_quat_{a}"] for a in "wxyz"))  # client -> inertial
     w_b = np.einsum("nji,nj->ni", R, w)
     I = np.asarray(inertia_kgm2, float)
     return 0.5 * mass_kg * np.einsum("ij,ij->i", v, v) + 0.5 * np.einsum("ij,ij->i", w_b * I, w_b)
