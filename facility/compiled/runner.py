@@ -12,9 +12,7 @@ import time
 
 import numpy as np
 
-from facility.errors import FacilityError
-from facility.rt_loop.loop import LoopResult, StopRequest, _controlled_stop, _HeldOutput
-from facility.safety.supervisor import Violation
+from facility.rt_loop.loop import LoopResult, StopRequest, _controlled_stop, _HeldOutput, fault_status
 
 __all__ = ["run_compiled_loop"]
 
@@ -78,16 +76,7 @@ def run_compiled_loop(cycle, steps: int, dt_s: float, recorder, clock, stop: Sto
             else:
                 violation.stop_note = "no controlled stop: the simulated state is not trustworthy"
     except Exception as exc:  # noqa: BLE001 - a fault ends the run, the trace is kept
-        why = plant.instability()
-        if why is not None:
-            status = "safety_stop"
-            violation = Violation("mujoco_warning", "mujoco", None, None, k * dt_s,
-                                  f"mujoco_warning: {why} (by t={k * dt_s:.3f} s; then {type(exc).__name__}: {exc})",
-                                  rampable=False, stop_note="no controlled stop: the simulated state is not trustworthy")
-        elif isinstance(exc, FacilityError):
-            status = f"{type(exc).__name__}: {exc}"
-        else:
-            status = f"fault: {type(exc).__name__}: {exc}"
+        status, violation = fault_status(exc, plant, k * dt_s, supervised=True)  # the compiled pass always checks rows
     finally:
         clock.stop()
         if gc_was_enabled:

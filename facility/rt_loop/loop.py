@@ -190,20 +190,7 @@ def run_loop(plant: Plant, controller: Controller, trajectory, steps: int, dt_s:
             else:
                 violation.stop_note = "no controlled stop: the simulated state is not trustworthy"
     except Exception as exc:  # noqa: BLE001 - a fault ends the run, the trace is kept
-        why = plant.instability()
-        if why is not None and check is not None:
-            # MuJoCo reset the state and the cycle on it failed before the row was checked:
-            # the supervisor's mujoco_warning rule, without a controlled stop.
-            status = "safety_stop"
-            violation = Violation("mujoco_warning", "mujoco", None, None, k * dt_s,
-                                  f"mujoco_warning: {why} (by t={k * dt_s:.3f} s; then {type(exc).__name__}: {exc})",
-                                  rampable=False, stop_note="no controlled stop: the simulated state is not trustworthy")
-        elif why is not None:
-            status = f"diverged by t={k * dt_s:.3f} s: {why}"
-        elif isinstance(exc, FacilityError):
-            status = f"{type(exc).__name__}: {exc}"
-        else:
-            status = f"fault: {type(exc).__name__}: {exc}"
+        status, violation = fault_status(exc, plant, k * dt_s, supervised=check is not None)
     finally:
         clock.stop()
         if gc_was_enabled:
@@ -213,6 +200,26 @@ def run_loop(plant: Plant, controller: Controller, trajectory, steps: int, dt_s:
         stage_ns = stage_ns[:k]
     return LoopResult(steps_done=recorder.rows, status=status, wall_s=wall, stage_ns=stage_ns,
                       clock=clock.report(), violation=violation)
+
+
+def fault_status(exc: Exception, plant, t_s: float, supervised: bool) -> tuple[str, Violation | None]:
+    """The run's status (and violation) after ``exc`` ended its loop at ``t_s``.
+
+    If MuJoCo reset an unstable state and the cycle on it failed before the row was
+    checked: the supervisor's mujoco_warning rule, without a controlled stop (unsupervised:
+    "diverged"). Otherwise the error's own message (a FacilityError) or a fault.
+    """
+    why = plant.instability()
+    if why is not None and supervised:
+        return "safety_stop", Violation(
+            "mujoco_warning", "mujoco", None, None, t_s,
+            f"mujoco_warning: {why} (by t={t_s:.3f} s; then {type(exc).__name__}: {exc})",
+            rampable=False, stop_note="no controlled stop: the simulated state is not trustworthy")
+    if why is not None:
+        return f"diverged by t={t_s:.3f} s: {why}", None
+    if isinstance(exc, FacilityError):
+        return f"{type(exc).__name__}: {exc}", None
+    return f"fault: {type(exc).__name__}: {exc}", None
 
 
 def _controlled_stop(plant, controller, reference_at, recorder, k: int, dt_s: float, last_tau,
