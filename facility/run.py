@@ -277,7 +277,9 @@ def summarize(scn: Scenario, setup, trace: dict, res) -> dict:
     if plant.name == "facility" and "energy" not in summary:  # issue 13: the loop's delay, from the trace
         from facility.passivity.energy import facility_energy_block
 
-        summary["energy"] = facility_energy_block(trace)
+        c = scn.client
+        summary["energy"] = facility_energy_block(trace, None if c is None else c.mass_kg,
+                                                  None if c is None else c.inertia_kgm2)
     if hasattr(plant, "warnings"):
         summary["mujoco_warnings"] = plant.warnings()
     if scn.faults:

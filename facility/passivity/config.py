@@ -1,7 +1,10 @@
 """``facility.passivity``: the facility's energy compensation at the client F/T port (issue 13).
 
-Off by default: the facility runs exactly as without it (no observer, no columns). Only a
-facility run with a client uses it (facility.client_robot.rig).
+Only a facility run with a client uses it (facility.client_robot.rig); without a client the
+block is inert (no observer, no columns, whatever it says). With a client the observer's
+bookkeeping is on by default (``observe``: port_energy_J in the trace, port_energy_min_J and
+emulation_energy_J in the summary; it acts on nothing, every other column is bit-identical
+to ``observe: false``); the compensation (``delay``, ``integrator``) is off by default.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ __all__ = ["PassivityCfg"]
 class PassivityCfg(Strict):
     """Time-domain passivity at the client F/T port (docs/passivity.md)."""
 
-    observe: bool = Field(False, description="run the delay's passivity observer and record port_energy_J, passivity_alpha_{x,y,z} (no action unless delay: true)")
+    observe: bool = Field(True, description="with a client: run the client port's passivity observer and record port_energy_J, passivity_alpha_{x,y,z} (bookkeeping only, no action unless delay: true); on by default, false turns it off")
     delay: bool = Field(False, description="the delay's passivity controller: variable damping on the virtual client that dissipates the energy the loop's delay creates (implies observe)")
     integrator: bool = Field(False, description="the virtual client's passive integrator (facility.client.virtual 'passive': its rotational excess paid back) instead of 'midpoint'")
     alpha_max_Ns_per_m: float = Field(ALPHA_MAX_NS_PER_M, gt=0.0, le=1e7, allow_inf_nan=False, description="cap of the damping [N s/m]; default 2 sqrt(1e5 N/m x 200 kg), the map's stiffest contact critically damped")

@@ -103,15 +103,28 @@ def emulation_energy_J(facility_energy: dict, truth_energy: dict) -> float | Non
     return None if a is None or b is None else float(a - b)
 
 
-def facility_energy_block(trace: dict) -> dict:
-    """summary.json ``energy`` of a facility run without a client port (no contact yet): the
-    identified loop delay only (facility.passivity.delay_id); the port keys are null."""
+def facility_energy_block(trace: dict, client_mass_kg: float | None = None, client_inertia_kgm2=None) -> dict:
+    """summary.json ``energy`` of a facility run without a bumper: the identified loop delay
+    (facility.passivity.delay_id) and, when the client port's observer ran (``port_energy_J``
+    in the trace: every client run unless ``facility.passivity.observe: false``), its
+    bookkeeping: ``port_energy_min_J`` the smallest E(k) of the emulation two-port (section 2
+    of docs/passivity.md), ``emulation_energy_J`` the observer's estimate of the energy the
+    loop created, -E at the end, and (given the client's mass and inertia) the virtual
+    client's kinetic energy at the first and last row. Without the observer the port keys are null."""
     from facility.passivity.delay_id import identify_loop_delay
 
     est = identify_loop_delay(trace)
-    return {"port_energy_min_J": None, "emulation_energy_J": None, "restitution": None,
-            "identified_loop_delay_s": None if est is None else est.tau_s,
-            "loop_delay_fit_rms_m": None if est is None else est.rms_m}
+    out = {"port_energy_min_J": None, "emulation_energy_J": None, "restitution": None,
+           "identified_loop_delay_s": None if est is None else est.tau_s,
+           "loop_delay_fit_rms_m": None if est is None else est.rms_m}
+    if "port_energy_J" in trace and len(trace["t_s"]) > 0:
+        E = np.asarray(trace["port_energy_J"], float)
+        out.update({"port_energy_min_J": float(E.min()), "emulation_energy_J": float(-E[-1]),
+                    "energy_estimate": "observer (-E at the end); facility minus truth needs the orbit run"})
+        if client_mass_kg is not None and "client_linvel_x" in trace:
+            ke = client_kinetic_energy_J(trace, client_mass_kg, client_inertia_kgm2)
+            out.update({"kinetic_energy_in_J": float(ke[0]), "kinetic_energy_out_J": float(ke[-1])})
+    return out
 
 
 def facility_bounce_energy_block(trace: dict, mass_kg: float, inertia_kgm2, normal_inertial) -> dict:
