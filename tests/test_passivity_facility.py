@@ -49,9 +49,9 @@ def test_compensated_facility_bounce_is_the_orbits(tmp_path, period):
     assert tr["passivity_alpha_x"].max() > 0 and (tr["passivity_alpha_x"] >= 0).all()
 
 
-def test_off_by_default_no_columns_and_observe_only_changes_nothing(tmp_path):
-    off, tr_off = _run(tmp_path / "off", **{"facility.kuka_period_cycles": 4})
-    obs, tr_obs = _run(tmp_path / "obs", **{"facility.kuka_period_cycles": 4, "facility.passivity.observe": True})
+def test_observe_false_no_columns_and_observe_default_changes_nothing(tmp_path):
+    off, tr_off = _run(tmp_path / "off", **{"facility.kuka_period_cycles": 4, "facility.passivity.observe": False})
+    obs, tr_obs = _run(tmp_path / "obs", **{"facility.kuka_period_cycles": 4})  # observe: on by default
     assert "port_energy_J" not in tr_off and "port_energy_J" in tr_obs
     for name in tr_off:  # the observer alone acts on nothing: every column bit-identical
         if name != "cycle_us" and not name.startswith("timing"):
@@ -89,7 +89,7 @@ def test_energy_rule_without_observer_is_one_line_exit_2(tmp_path):
     from helpers import assert_one_clear_line, cli
 
     p = tmp_path / "b.yaml"
-    p.write_text(f"extends: {HIL}\nfacility:\n  passivity: {{max_emulation_energy_J: 0.1}}\n")
+    p.write_text(f"extends: {HIL}\nfacility:\n  passivity: {{observe: false, max_emulation_energy_J: 0.1}}\n")
     assert_one_clear_line(cli("validate", str(p)), "b.yaml:", "facility.passivity", "observe")
 
 
@@ -99,7 +99,9 @@ def test_integrator_switch_selects_the_passive_integrator():
     on = build(load_scenario(HIL, {"facility.passivity.integrator": True}))
     off = build(load_scenario(HIL))
     assert on.plant.client.virtual.integrator == "passive" and off.plant.client.virtual.integrator == "midpoint"
-    assert on.plant.client.passivity is None  # the integrator alone runs no delay observer
+    assert on.plant.client.passivity.pc.active == 0  # the default observer observes only
+    alone = build(load_scenario(HIL, {"facility.passivity.integrator": True, "facility.passivity.observe": False}))
+    assert alone.plant.client.passivity is None  # the integrator alone runs no delay observer
 
 
 def test_passive_integrator_records_its_correction_only_when_on(tmp_path):
