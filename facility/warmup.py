@@ -201,5 +201,7 @@ def _warm_up_bumper(scn) -> None:
     pas = getattr(scn.facility, "passivity", None) if scn.plant == "facility" else None
     if client is not None and pas is not None and (pas.observe or pas.delay):
         from facility.passivity.observer import warm_up as warm_up_observer
+        from facility.passivity.port import warm_up as warm_up_port
 
         warm_up_observer()
+        warm_up_port()

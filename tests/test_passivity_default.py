@@ -77,3 +77,34 @@ def test_no_client_no_port_whatever_the_block_says(tmp_path):
         for col in ref:
             if col != "cycle_us" and not col.startswith("timing"):
                 np.testing.assert_array_equal(runs[key][1][col], ref[col], err_msg=f"{key}: {col}")
+
+
+@pytest.mark.parametrize("active", [False, True])
+def test_compiled_port_step_is_the_numpy_path_bit_for_bit(active):
+    """ClientPort.step's one compiled call (facility.passivity.port.port_step) against its numpy path.
+
+    The numpy path runs with ``reserve_in_flight`` and the virtual client's position equal to the
+    rendered one: the reserve is then max(-F 0, 0) = 0 and E - 0 + 0 = E exactly, so that path is
+    the plain observer/controller in numpy. Random forces, velocities and rendered displacements
+    (contact-sized: tens of N, mm/s, um a step), the controller both off and on (mass 200 kg,
+    1 ms): E, alpha and the force handed to the client must agree bit for bit, every step.
+    """
+    from facility.passivity.port import ClientPort
+
+    rng = np.random.default_rng(13)
+    fused = ClientPort(200.0, 1e-3, active, 4e4, 1e-5, None, reserve_in_flight=False)
+    numpy_path = ClientPort(200.0, 1e-3, active, 4e4, 1e-5, None, reserve_in_flight=True)
+    pos = np.zeros(3)
+    acted = 0
+    for _ in range(2000):
+        w = np.concatenate([rng.normal(0.0, 20.0, 3), rng.normal(0.0, 1.0, 3)])
+        v = rng.normal(0.0, 2e-3, 3)
+        pos = pos + rng.normal(0.0, 2e-6, 3)
+        w_a, w_b = w.copy(), w.copy()
+        fused.step(w_a, v, pos, pos)
+        numpy_path.step(w_b, v, pos, pos)
+        np.testing.assert_array_equal(w_a, w_b)
+        np.testing.assert_array_equal(fused.pc.energy_J, numpy_path.pc.energy_J)
+        np.testing.assert_array_equal(fused.pc.alpha, numpy_path.pc.alpha)
+        acted += int((fused.pc.alpha > 0).any())
+    assert (acted > 0) == active  # the controller did act when on, so both of its branches ran

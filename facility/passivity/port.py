@@ -24,10 +24,11 @@ the factor it scaled the angular momentum by (1: nothing removed; sqrt(1 - e / T
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
-from facility.passivity.observer import DelayPassivity
+from facility.passivity.observer import DelayPassivity, delay_pc_step
 
-__all__ = ["ClientPort", "make_client_port", "PORT_CHANNELS", "BETA_CHANNELS", "record_beta"]
+__all__ = ["ClientPort", "make_client_port", "port_step", "warm_up", "PORT_CHANNELS", "BETA_CHANNELS", "record_beta"]
 
 PORT_CHANNELS = ["port_energy_J"] + [f"passivity_alpha_{a}" for a in "xyz"]
 BETA_CHANNELS = ["passivity_beta_J", "passivity_beta"]
@@ -46,6 +47,22 @@ def record_beta(virtual, out: np.ndarray) -> None:
         out[1] = np.sqrt(t_after / (t_after + e))
     else:
         out[1] = 1.0
+
+
+@njit(cache=True)
+def port_step(E, alpha, u, F, v_mps, lab_pos_m, p_prev, F_prev, v_c, p_r, b, h, alpha_max, v_floor, active):
+    """``ClientPort.step`` without the in-flight reserve, after the first step, in one compiled call
+    (the observer is on by default with a client: it has to cost a few us). The same floating-point
+    operations in the same order as the numpy path (v_c = F b + v, P_r = dp (F_prev / h), the
+    observer/controller, F += u), so its results are bit-identical to it. F is updated in place."""
+    for i in range(3):
+        v_c[i] = F[i] * b + v_mps[i]
+        p_r[i] = (lab_pos_m[i] - p_prev[i]) * (F_prev[i] / h)
+        p_prev[i] = lab_pos_m[i]
+        F_prev[i] = F[i]
+    delay_pc_step(E, alpha, u, F, v_c, p_r, b, h, alpha_max, v_floor, active)
+    for i in range(3):
+        F[i] += u[i]
 
 
 class ClientPort:
@@ -78,6 +95,11 @@ class ClientPort:
         """One cycle: observe, act (module docstring); ``pos_m`` the virtual client's position
         (inertial, before this step), needed only with ``reserve_in_flight``."""
         F = wrench_com_i[:3]
+        if not self.reserve_in_flight and self._p_prev is not None:
+            pc = self.pc
+            port_step(pc.energy_J, pc.alpha, pc.force_N, F, v_mps, lab_pos_m, self._p_prev, self._F_prev,
+                      self._v_c, self._p_r, self.b, self.h, pc.alpha_max, pc.v_floor_mps, pc.active)
+            return
         np.multiply(F, self.b, out=self._v_c)
         self._v_c += v_mps
         if self._p_prev is None:
@@ -125,3 +147,11 @@ def make_client_port(cfg, mass_kg: float, dt_s: float) -> ClientPort | None:
         return None
     return ClientPort(mass_kg, dt_s, cfg.delay, cfg.alpha_max_Ns_per_m, cfg.v_floor_mps, cfg.max_emulation_energy_J,
                       cfg.reserve_in_flight)
+
+
+def warm_up() -> None:
+    """Compile ``port_step`` for the argument types the rig passes (float64 arrays, C views, floats, int)."""
+    w = np.zeros(6)
+    z = np.zeros(3)
+    port_step(z.copy(), z.copy(), z.copy(), w[:3], z, z, z.copy(), z.copy(), z.copy(), z.copy(),
+              1e-6, 1e-3, 1.0, 1e-5, 0)
