@@ -13,8 +13,9 @@ is printed [us a cycle] with the ratio to its plant's bumper-less case.
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
+
+from cycle_batch import batch_us
 
 from facility.build import build
 from facility.scenario import load_scenario
@@ -23,17 +24,9 @@ from facility.warmup import warm_up_for
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
 
+
 def _batch(setup, k0: int, n: int) -> float:
-    plant, ctrl, traj = setup.plant, setup.controller, setup.trajectory
-    ref = getattr(traj, "sample", traj)
-    t = time.perf_counter()
-    for k in range(k0, k0 + n):
-        meas = plant.sense()
-        out = ctrl(plant.base_state(meas, k * 1e-3), ref(k * 1e-3))
-        plant.actuate(out.tau_Nm)
-        plant.command(k)
-        plant.step()
-    return (time.perf_counter() - t) / n * 1e6
+    return batch_us(setup, k0, n, command=True)
 
 
 def main() -> None:

@@ -13,8 +13,9 @@ best batch of each is printed [us a cycle] with the ratios to the no-client plan
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
+
+from cycle_batch import batch_us
 
 from facility.build import build
 from facility.kernels import warm_up
@@ -23,16 +24,9 @@ from facility.scenario import load_scenario
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
 
+
 def _batch(setup, k0: int, n: int) -> float:
-    plant, ctrl, traj = setup.plant, setup.controller, setup.trajectory
-    ref = getattr(traj, "sample", traj)
-    t = time.perf_counter()
-    for k in range(k0, k0 + n):
-        meas = plant.sense()
-        out = ctrl(plant.base_state(meas, k * 1e-3), ref(k * 1e-3))
-        plant.actuate(out.tau_Nm)
-        plant.step()
-    return (time.perf_counter() - t) / n * 1e6
+    return batch_us(setup, k0, n, command=False)
 
 
 def main() -> None:

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cycle_batch import batch_us
+
 from facility.build import build
 from facility.scenario import load_scenario
 from facility.warmup import warm_up_for
@@ -27,17 +29,9 @@ from facility.warmup import warm_up_for
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
 
+
 def _batch(setup, k0: int, n: int) -> float:
-    plant, ctrl, traj = setup.plant, setup.controller, setup.trajectory
-    ref = getattr(traj, "sample", traj)
-    t = time.perf_counter()
-    for k in range(k0, k0 + n):
-        meas = plant.sense()
-        out = ctrl(plant.base_state(meas, k * 1e-3), ref(k * 1e-3))
-        plant.actuate(out.tau_Nm)
-        plant.command(k)
-        plant.step()
-    return (time.perf_counter() - t) / n * 1e6
+    return batch_us(setup, k0, n, command=True)
 
 
 def _port_alone_us(port, n: int = 20000) -> tuple[float, float]:
