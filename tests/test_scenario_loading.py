@@ -2,7 +2,7 @@
 
 Every refusal is a ScenarioError of one line per problem, ``file:line: field: message``
 (a whole-file problem, such as the size, has no line), and the CLI turns it into exit
-code 2 with no traceback. The caps (facility/scenario/loader.py): 1 MiB per file, 100 000
+code 2 with no traceback. The caps (facility/scenario/yaml_file.py): 1 MiB per file, 100 000
 values per document counted as a tree (every alias use in full), 50 levels of nesting,
 20 files per extends chain.
 """
@@ -18,7 +18,7 @@ import pytest
 import yaml
 from helpers import SCENARIO_DIR
 
-from facility.scenario import loader as scenario_module
+from facility.scenario import yaml_file as scenario_module
 from facility.cli import _parse_set, main
 from facility.errors import ScenarioError
 from facility.scenario import MAX_DEPTH, MAX_EXTENDS, MAX_FILE_BYTES, MAX_VALUES, load_scenario, yaml_value

@@ -58,10 +58,11 @@ class BudgetPlan:
 
 def _plant_location(path: Path) -> str:
     """``file:line`` of the scenario's ``plant:`` (through ``extends``), else ``file:1``."""
-    from facility.scenario.loader import _read, _resolve
+    from facility.scenario.loader import resolve_text
+    from facility.scenario.yaml_file import read_text
 
     try:
-        _, lines = _resolve(_read(path), str(path), path.parent, (path.resolve(),))
+        _, lines = resolve_text(read_text(path), str(path), path.parent, (path.resolve(),))
     except ScenarioError:
         return f"{path}:1"
     src, line = lines.get(("plant",), (str(path), 1))

@@ -33,7 +33,8 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationEr
 from facility.errors import ScenarioError
 from facility.run_folder import SafeName
 from facility.scenario import Scenario, load_scenario
-from facility.scenario.loader import _parse, _read, _set_dotted, _split_dotted
+from facility.scenario.loader import set_dotted, split_dotted
+from facility.scenario.yaml_file import parse_text, read_text
 
 __all__ = ["SweepError", "SweepSpec", "MonteCarloSpec", "Distribution", "Sweep", "load_sweep", "value_at"]
 
@@ -196,7 +197,7 @@ class Sweep:
         data = copy.deepcopy(self._base_data)
         try:
             for dotted, value in overrides.items():
-                _set_dotted(data, dotted, copy.deepcopy(value))
+                set_dotted(data, dotted, copy.deepcopy(value))
             scn = Scenario.model_validate(data)
             if scn.controller.type == "plugin":  # its params are the plug-in's to check (a PluginError is a ScenarioError)
                 from facility.plugins import check_plugin
@@ -210,7 +211,7 @@ class Sweep:
 def value_at(model: Any, dotted: str) -> Any:
     """The value of a scenario at a dotted path (``controller.kp.0`` indexes a vector)."""
     node = model
-    for part in _split_dotted(dotted):
+    for part in split_dotted(dotted):
         if isinstance(part, int) and isinstance(node, (tuple, list)) and part < len(node):
             node = node[part]
         elif isinstance(part, str) and isinstance(node, BaseModel) and part in type(node).model_fields:
@@ -293,12 +294,12 @@ def load_sweep(path: str | Path) -> Sweep:
     path = Path(path)
     source = str(path)
     try:
-        text = _read(path)
+        text = read_text(path)
     except ScenarioError as exc:
         raise SweepError(str(exc).replace("a scenario YAML file", "a sweep YAML file")) from None
     if not any(ln.strip() and not ln.lstrip().startswith("#") for ln in text.splitlines()):
         raise SweepError(f"{source}:1: the file is empty; a sweep needs scenario and grid or monte_carlo")
-    data, lines = _parse(text, source)
+    data, lines = parse_text(text, source)
     try:
         spec = SweepSpec.model_validate(data)
     except ValidationError as exc:
