@@ -109,6 +109,10 @@ def print_summary(s: dict, out=None) -> None:
     emu = s.get("emulation")
     if emu:
         rows.append(("emulation error", f"{_fmt(emu.get('max_base_position_error_m'), ' mm', 1e3)}  {_fmt(emu.get('max_base_orientation_error_deg'), ' deg')}"))
+    if s.get("truth"):  # facility vs its orbit truth (facility/truth)
+        from facility.truth.report import truth_rows
+
+        rows += truth_rows(s)
     width = max(len(r[0]) for r in rows)
     for k, v in rows:
         print(f"  {k:<{width}}  {v}", file=out)
@@ -188,6 +192,22 @@ def _run_into(folder, scn, text: str, args, source: str, overrides: dict) -> dic
         progress.close()
 
 
+def _truth_into(folder, scn, summary: dict, args, out: Path) -> None:
+    """The orbit truth of a facility run into ``folder/truth`` (facility/truth), unless
+    ``--no-truth`` or ``facility.truth: false``; its failure is reported, never raised."""
+    from facility.truth.run import run_truth, wants_truth
+
+    if not wants_truth(scn, getattr(args, "no_truth", False)) or summary.get("safety_stop", {}).get("before_start"):
+        return
+    try:
+        run_truth(scn, folder.path, summary, display_dir=out,
+                  cycle="readable" if getattr(args, "cycle", "auto") == "readable" else "auto",
+                  notify=lambda msg: print(f"  {msg} ...", file=sys.stderr, flush=True))
+    except BaseException:
+        folder.abandon()  # keeps the facility run's folder: its trace is written
+        raise
+
+
 def cmd_run(args) -> int:
     """Run into a partial folder beside ``--out`` and rename it into place at the end
     (facility/run_folder.py): ``--out`` holds a finished run or nothing."""
@@ -214,6 +234,7 @@ def cmd_run(args) -> int:
         raise
     summary = _run_into(folder, scn, text, args, str(path), overrides)
     viewer = summary.pop("_viewer", None)  # web mode: still serving the finished run
+    _truth_into(folder, scn, summary, args, out)
     if summary.get("safety_stop", {}).get("before_start"):
         # Refused by the feasibility check before any cycle: one line says why, nothing is
         # written (a sweep's case keeps its folder: facility.sweep.case records every case).
@@ -228,6 +249,8 @@ def cmd_run(args) -> int:
         summary.pop("_stage_ns", None)
         print_summary(summary)
         print(f"  wrote {out / 'summary.json'} and {out / 'trace.parquet'}")
+        if (summary.get("truth") or {}).get("status") not in (None, "skipped", "invalid"):
+            print(f"  wrote {out / 'truth'}  (the orbit truth; compare: facility compare {out})")
         if args.viewer != "none" and (out / "run.rrd").exists():  # --- viewer
             print(f"  wrote {out / 'run.rrd'}  (view it: rerun {out / 'run.rrd'})")
         sys.stdout.flush()
@@ -333,6 +356,13 @@ def cmd_compare(args) -> int:
     from facility.compare import COMPARE_NAME, compare_runs, format_table, load_run, parse_tolerances, write_json
 
     tolerances = parse_tolerances(args.tolerance)
+    if args.run_b is None:  # one run: a facility run against its orbit truth, RUN/truth (facility/truth)
+        from facility.truth.run import TRUTH_DIR
+
+        if not (Path(args.run_a) / TRUTH_DIR).is_dir():
+            raise RunDirError(f"{args.run_a}: no {TRUTH_DIR}/ folder to compare with; give two runs, or run the "
+                              "facility scenario without --no-truth")
+        args.run_a, args.run_b = str(Path(args.run_a) / TRUTH_DIR), args.run_a
     run_a, run_b = load_run(args.run_a), load_run(args.run_b)
     result = compare_runs(run_a, run_b, tolerances)
     print(format_table(result))
@@ -361,8 +391,10 @@ def cmd_export(args) -> int:
 
 def _add_analysis_commands(sub) -> None:
     c = sub.add_parser("compare", help="compare two runs channel by channel (sim vs hardware); writes compare.json")
-    c.add_argument("run_a", metavar="RUN_A", help="run folder, e.g. the reference simulation")
-    c.add_argument("run_b", metavar="RUN_B", help="run folder, e.g. the facility run; resampled onto RUN_A's grid")
+    c.add_argument("run_a", metavar="RUN_A", help="run folder, e.g. the reference simulation; alone: a facility "
+                                                  "run, compared with its orbit truth RUN_A/truth (as RUN_A)")
+    c.add_argument("run_b", metavar="RUN_B", nargs="?",
+                   help="run folder, e.g. the facility run; resampled onto RUN_A's grid")
     c.add_argument("--tolerance", action="append", metavar="CHANNEL=VALUE",
                    help="override a group's or a channel's tolerance, in its report unit (repeatable)")
     c.add_argument("--out", help="folder for compare.json (default: RUN_B's folder)")
@@ -414,6 +446,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--viewer", choices=["save", "spawn", "web", "none"], default="save",  # --- viewer
                    help="rerun viewer: save run.rrd (default), spawn the native viewer, "
                         "serve the web viewer on 127.0.0.1, or none")
+    r.add_argument("--no-truth", action="store_true",
+                   help="a facility run without its orbit truth (by default a facility run also runs the same "
+                        "scenario on the reference plant with the facility's arm into RUN/truth: docs/truth.md)")
     r.add_argument("--cycle", choices=["auto", "readable", "compiled"], default="auto",
                    help="the 1 ms cycle: auto (default) takes the compiled one (facility/compiled) when every "
                         "stage of the run has a compiled form, else the readable stages; the summary's cycle "

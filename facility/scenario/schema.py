@@ -149,6 +149,7 @@ class FacilityCfg(Strict):
     wrench_feedback: bool | None = Field(None, description="feed the wrist F/T sensor's compensated wrench into the virtual base integrator (eq. 1 with F_e); null: on when arm.tool has an F/T sensor; false: joint-only integration (F_e = 0)")
     client_robot: ClientRobotCfg = Field(ClientRobotCfg(), description="with a client: the client's KUKA and the mockup on its flange (docs/contact.md, facility section); unused without a client")
     passivity: PassivityCfg = Field(PassivityCfg(), description="with a client: time-domain passivity at the client F/T port (docs/passivity.md); the observer's bookkeeping on by default, the compensation off")
+    truth: bool = Field(True, description="run the orbit truth of this facility run in the same command (facility/truth, docs/truth.md): the same scenario on the reference plant with the facility's LWR, controller, reference, client and sensors, the facility's emulation dropped; into RUN/truth/, with the summary's truth block and energy.emulation_energy_J as facility minus truth; false (or facility run --no-truth): the facility run alone")
     kuka_timeout_periods: int = Field(10, ge=1, le=10, description="consecutive KUKA command periods without a delivered command the KUKA tolerates; one more and it stops (SafetyStop kuka_command_timeout). 10, the default and the largest: the default Timeout of KUKA RSI 4.x's ETHERNET object")
 
     _h = field_validator("initial_momentum", mode="before")(_vec(6, at_most=1e4))
