@@ -94,6 +94,9 @@ def plan_budget(scenario_path: str | Path, overrides: dict | None = None,
     effects = _select(effect_names)
     path = Path(scenario_path)
     fixed = copy.deepcopy(overrides or {})
+    # Its own last row is the orbit (plant: reference, every effect removed): an orbit truth
+    # per row (facility/truth) would double the budget's time for figures it already has.
+    fixed.setdefault("facility.truth", False)
     base = load_scenario(path, copy.deepcopy(fixed))
     if base.plant != "facility":
         where = "--set plant" if "plant" in fixed else _plant_location(path)

@@ -86,8 +86,10 @@ def run_case(scenario_path: str, overrides: dict, out_dir: str) -> dict:
     Returns:
         ``case_id``; ``status`` ("ok" or "failed"); ``run_status`` (the run's own
         status, None if it never ran); ``error`` (why it failed, one line, or None);
-        ``wall_s`` (load + build + run); ``metrics`` (``flatten_summary``);
-        ``scenario_sha256``.
+        ``wall_s`` (load + build + run, the orbit truth's included); ``metrics``
+        (``flatten_summary``; a facility case's ``truth.*`` too); ``scenario_sha256``;
+        ``truth_status`` (a facility case's orbit truth, facility/truth: its status,
+        ``skipped``, ``off`` with ``facility.truth: false``; None on the reference plant).
     """
     from facility.run import run_scenario
     from facility.run_folder import RunFolder
@@ -96,7 +98,7 @@ def run_case(scenario_path: str, overrides: dict, out_dir: str) -> dict:
     t0 = time.perf_counter()
     out = Path(out_dir)
     result = {"case_id": out.name, "status": "failed", "run_status": None, "error": None,
-              "wall_s": None, "metrics": {}, "scenario_sha256": None}
+              "wall_s": None, "metrics": {}, "scenario_sha256": None, "truth_status": None}
     record, folder = None, None
     try:
         scn = load_scenario(scenario_path, copy.deepcopy(overrides))  # it mutates nested values
@@ -109,6 +111,7 @@ def run_case(scenario_path: str, overrides: dict, out_dir: str) -> dict:
         # The same record as `facility run`: scenario.resolved.yaml and the trace metadata.
         summary = run_scenario(scn, folder.path, handle_sigint=True, source=str(scenario_path),
                                overrides=_canonical(overrides))
+        _truth(scn, folder.path, summary, result)
         status = summary["status"]
         result.update(run_status=status, metrics=flatten_summary(summary),
                       status="ok" if status == "ok" else "failed",
@@ -130,6 +133,17 @@ def run_case(scenario_path: str, overrides: dict, out_dir: str) -> dict:
     if folder is not None:
         _commit(folder, result)
     return result
+
+
+def _truth(scn, folder: Path, summary: dict, result: dict) -> None:
+    """A facility case's orbit truth into ``folder/truth`` by ``facility run``'s rule (facility/truth):
+    its figures reach the metrics as ``truth.*``; ``truth_status`` says whether it ran, or why not."""
+    from facility.truth.run import run_truth, wants_truth
+
+    if not wants_truth(scn):
+        result["truth_status"] = "off" if scn.plant == "facility" else None
+        return
+    result["truth_status"] = run_truth(scn, folder, summary)["status"]
 
 
 def _commit(folder, result: dict) -> None:

@@ -4,13 +4,17 @@ Columns, in order (docs/sweeps.md):
 
 * ``case_id``, ``case_index``, ``status`` ("ok", "failed", "pending"), ``error``,
   ``run_status``, ``reused``, ``wall_s``, ``run_dir`` (relative to the sweep folder),
-  ``seed`` (the scenario seed of the case);
+  ``seed`` (the scenario seed of the case), ``truth_status`` (a facility case's orbit
+  truth: its run status, ``skipped``, ``invalid``, ``failed``, or ``off``; null on the
+  reference plant; facility/truth);
 * the varied fields, named by their dotted path: a scalar is one column, a vector of n
   numbers is expanded to ``<path>_1 .. <path>_n`` (the trace's ``q_1..q_7`` convention),
   anything else (a mapping, a list of mappings) is a JSON string; a ``scale_uniform``
   field adds ``<path>.scale``, the factor it drew;
 * every numeric summary metric, flattened: ``tracking.max_position_error_m``, ...,
-  ``emulation.*``, ``timing.*``; number lists as ``_1.._n``. A summary echo of a scenario
+  ``emulation.*``, ``timing.*``, and for a facility case its orbit truth's
+  ``truth.quantities.<figure>.{facility,truth,difference}``, ``truth.compare.groups.<group>.max_abs``,
+  ``truth.energy.difference_J``; number lists as ``_1.._n``. A summary echo of a scenario
   field (``duration_s``, ``dt_s``) that is also varied keeps the varied column.
 """
 
@@ -57,6 +61,7 @@ def case_row(case: Case, result: dict | None, reused: bool = False) -> dict:
         "wall_s": result.get("wall_s"),
         "run_dir": f"cases/{case.case_id}" if result.get("scenario_sha256") else None,
         "seed": case.seed,
+        "truth_status": result.get("truth_status"),
     }
     for path, value in case.varied.items():
         row.update(value_columns(path, value))

@@ -46,7 +46,7 @@ from facility.scenario.schema import FacilityCfg, Scenario
 from facility.safety.config import SafetyCfg
 
 __all__ = ["Dropped", "DerivedTruth", "derive_truth", "truth_data", "truth_yaml", "truth_from_yaml",
-           "TRUTH_SUFFIX"]
+           "TRUTH_SUFFIX", "FIELD_MAP"]
 
 TRUTH_SUFFIX = "_truth"
 _SAFETY_FACILITY_ONLY = {
@@ -68,6 +68,28 @@ _FACILITY_FAULTS = {
     "ft_bias": "an F/T sensor's reading, which only the facility computer uses (integrators, compensation)",
 }
 _RANDOM_FAULTS = ("encoder_noise", "torque_sensor_noise")
+# Every top-level scenario field and its rule (a test checks the schema has no other): the
+# table of docs/truth.md.
+FIELD_MAP = {
+    "name": "renamed: <name>_truth",
+    "description": "renamed: orbit truth of <name>: <description>",
+    "plant": "set: reference",
+    "dt_s": "kept",
+    "duration_s": "kept (a facility run that stopped early still gets the whole duration)",
+    "seed": "kept (the LWR sensors' noise draws from it)",
+    "satellite": "kept",
+    "mount": "kept",
+    "arm": "kept: the facility's LWR (joint model, stiffness, damping, rotors, torque loop, friction, tool)",
+    "client": "kept (its bumper, gripper and start)",
+    "controller": "kept: the flight software and its gains",
+    "trajectory": "kept (relative_to: client_handle included)",
+    "facility": "dropped, every field listed; initial_momentum moved to initial_momentum",
+    "metrics": "kept",
+    "safety": "kept but the facility hardware's limits (KUKA, workspace, emulation, F/T overload), dropped and listed",
+    "initial_momentum": "kept (or facility.initial_momentum moved here)",
+    "faults": "kept in order but the facility hardware's (kuka_command_drop, kuka_command_delay, ft_noise, ft_bias), "
+              "dropped and listed",
+}
 _FACILITY_WHY = {
     "kuka_period_cycles": "the KUKA's RSI command period",
     "kuka_delay_periods": "the KUKA command's transport delay",
