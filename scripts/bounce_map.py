@@ -91,7 +91,10 @@ def collect_facility(rows: list[dict], cells: list[dict]) -> None:
                                  "e": r.get("energy.restitution"),
                                  "kinetic_energy_out_J": r.get("energy.kinetic_energy_out_J"),
                                  "port_energy_min_J": r.get("energy.port_energy_min_J"),
-                                 "emulation_energy_J": r.get("energy.emulation_energy_J"),
+                                 # the observer's estimate (with the case's orbit truth, facility/truth,
+                                 # emulation_energy_J is facility minus truth and the observer's has its own key)
+                                 "emulation_energy_J": r.get("energy.observer_emulation_energy_J")
+                                 if r.get("truth.energy.difference_J") is not None else r.get("energy.emulation_energy_J"),
                                  "peak_force_N": r.get("energy.peak_force_N")})
 
 

@@ -296,3 +296,12 @@ def test_a_sweep_case_gets_its_truth_and_the_table_its_differences(tmp_path):
     assert on[col] == pytest.approx(on["base.max_displacement_m"]
                                     - on["truth.quantities.base_max_displacement_m.truth"], abs=1e-15)
     assert off.get(col) is None
+
+
+def test_an_external_controller_skips_the_truth_and_names_the_command(tmp_path):
+    from facility.truth.run import run_truth
+
+    scn = load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml", {"controller": {"type": "external", "port": 30299}})
+    block = run_truth(scn, tmp_path, {"status": "ok"})
+    assert block["status"] == "skipped" and "external" in block["error"] and "facility run" in block["error"]
+    assert load_scenario(tmp_path / "truth" / "scenario.resolved.yaml").controller.type == "external"

@@ -11,7 +11,8 @@ The facility run's own trace and summary keys are not touched. A facility run th
 on a safety stop or a fault still gets its truth, over the scenario's whole duration (the
 comparison covers the span both traces hold). A truth that cannot be derived or fails is
 reported in the block (``status``, ``error``), never raised: the facility's status and
-exit code stay its own. Only an interrupted facility run (Ctrl-C) skips the truth.
+exit code stay its own. An interrupted facility run (Ctrl-C), one refused before its start
+and one whose controller is external (its client serves one run) skip the truth, saying why.
 """
 
 from __future__ import annotations
@@ -93,6 +94,10 @@ def _run(scn, run_dir: Path, display: Path, summary: dict, block: dict, cycle: s
     except FacilityError as exc:
         block.update(status="invalid", error=_one_line(str(exc)))
         print(f"error: orbit truth: {block['error']}", file=sys.stderr)
+        return block
+    if truth_scn.controller.type == "external":  # its client serves one run; a second would wait for it
+        block.update(status="skipped", error=f"the controller runs in another process (controller type external); "
+                     f"run the truth against it with: facility run {source}")
         return block
     if notify is not None:
         notify(f"orbit truth: {truth_scn.name} on the reference plant ({truth_scn.duration_s:g} s) -> {display / TRUTH_DIR}")
