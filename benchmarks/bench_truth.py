@@ -1,0 +1,67 @@
+"""What the orbit truth (facility/truth, docs/truth.md) adds to a facility command's wall time.
+
+Runs ``facility run SCENARIO --out DIR`` in this process, with and without ``--no-truth``,
+alternating (one unmeasured warm-up pair first: numba's cached kernels load once per
+process), and prints per pair the command's wall time, the truth block's ``wall_s`` and its
+ratio to the rest of the same command, then the medians::
+
+    python benchmarks/bench_truth.py --scenario scenarios/paper_hil_jt.yaml --pairs 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def _run(scenario: str, out: Path, extra: list[str]) -> tuple[float, dict]:
+    from facility.cli import main
+
+    shutil.rmtree(out, ignore_errors=True)
+    t0 = time.perf_counter()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        rc = main(["run", scenario, "--out", str(out), *extra])
+    wall = time.perf_counter() - t0
+    if rc not in (0, 3):
+        raise SystemExit(f"facility run {scenario} {' '.join(extra)} exited {rc}")
+    return wall, json.loads((out / "summary.json").read_text())
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenario", default="scenarios/paper_hil_jt.yaml")
+    p.add_argument("--pairs", type=int, default=3)
+    p.add_argument("--viewer", default="save", help="as facility run --viewer (default save: the README's command)")
+    p.add_argument("--set", action="append", default=[], help="facility run --set, e.g. duration_s=5")
+    args = p.parse_args()
+    extra = ["--viewer", args.viewer, *[a for s in args.set for a in ("--set", s)]]
+    tmp = Path(tempfile.mkdtemp(prefix="bench_truth-"))
+    try:
+        _run(args.scenario, tmp / "warm", extra)
+        rows = []
+        for i in range(args.pairs):
+            w_on, s_on = _run(args.scenario, tmp / "on", extra)
+            w_off, _ = _run(args.scenario, tmp / "off", extra + ["--no-truth"])
+            t = s_on["truth"]["wall_s"]
+            loop = json.loads((tmp / "on" / "truth" / "summary.json").read_text())["timing"]["wall_s"]
+            rows.append((w_on, w_off, t, t / (w_on - t), loop))
+            print(f"pair {i + 1}: with truth {w_on:.2f} s, --no-truth {w_off:.2f} s (ratio {w_on / w_off:.2f}); "
+                  f"truth {t:.2f} s (its loop {loop:.2f} s) = {t / (w_on - t):.2f} of the rest of its command",
+                  flush=True)
+        med = [statistics.median(c) for c in zip(*rows)]
+        print(f"median: with truth {med[0]:.2f} s, --no-truth {med[1]:.2f} s, truth {med[2]:.2f} s "
+              f"(loop {med[4]:.2f} s), truth / rest of its command {med[3]:.2f}")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
