@@ -54,6 +54,6 @@ def truth_rows(s: dict) -> list[tuple[str, str]]:
     c = t.get("compare")
     if c:
         fails = c.get("failures") or []
-        rows.append(("  compare RUN/truth RUN", "PASS" if c["passed"] else
+        rows.append(("  compare (ideal-facility tol.)", "PASS" if c["passed"] else
                      f"FAIL ({len(fails)}: {', '.join(fails[:4])}{' ...' if len(fails) > 4 else ''})"))
     return rows
