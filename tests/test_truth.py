@@ -305,3 +305,16 @@ def test_an_external_controller_skips_the_truth_and_names_the_command(tmp_path):
     block = run_truth(scn, tmp_path, {"status": "ok"})
     assert block["status"] == "skipped" and "external" in block["error"] and "facility run" in block["error"]
     assert load_scenario(tmp_path / "truth" / "scenario.resolved.yaml").controller.type == "external"
+
+
+def test_the_final_table_shows_the_run_against_its_truth(push_run, capsys):
+    from facility.cli import print_summary
+
+    s = json.loads((push_run / "summary.json").read_text())
+    print_summary(s)
+    out = capsys.readouterr().out
+    q = s["truth"]["quantities"]
+    assert "orbit truth" in out and "ok  (truth/" in out
+    imp = next(ln for ln in out.splitlines() if "impulse: facility / truth" in ln)
+    assert f"{q['impulse_Ns']['facility']:.4g} N s / {q['impulse_Ns']['truth']:.4g} N s" in imp
+    assert "emulation energy (fac. - truth)" in out

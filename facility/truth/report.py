@@ -43,9 +43,14 @@ def truth_rows(s: dict) -> list[tuple[str, str]]:
     rows.append(("  base motion: facility / truth", _diff(q.get("base_max_displacement_m"), " mm", 1e3)
                  + "   " + _diff(q.get("base_max_rotation_deg"), " deg")))
     rows.append(("  tracking (move): facility / truth", _diff(q.get("tracking_max_position_error_m"), " mm", 1e3)))
-    if "impulse_Ns" in q:
+    first = q.get("first_contact_t_s") or {}
+    if first.get("facility") is not None or first.get("truth") is not None:  # a probe contact
+        rows.append(("  first contact: facility / truth", _diff(first, " s")))
         rows.append(("  impulse: facility / truth", _diff(q["impulse_Ns"], " N s")))
         rows.append(("  client velocity after", _diff(q.get("client_linvel_after_mps"), " mm/s", 1e3)))
+    cap = q.get("capture_t_s") or {}
+    if cap.get("facility") is not None or cap.get("truth") is not None:
+        rows.append(("  capture: facility / truth", _diff(cap, " s")))
     if "restitution" in q:
         rows.append(("  restitution", _diff(q["restitution"], "")))
     e = t.get("energy")
