@@ -13,8 +13,11 @@ The summary ``energy`` block (``truth_energy_block`` for the orbit truth's bounc
 * ``port_energy_min_J``: the smallest energy the port has absorbed. In orbit the port is
   the bumper's: E_b(k) = -sum F.(dp) >= 0 (the bumper is passive; its spring's energy plus
   what its damper dissipated). On a facility, the emulation's two-port (``port_energy_J``).
-* ``emulation_energy_J``: energy the facility created, facility minus orbit truth (the
-  client's kinetic energy after the contact); null for the truth itself.
+* ``emulation_energy_J``: energy the facility created; null for the truth itself. Here the
+  observer's estimate; where the facility run's orbit truth ran beside it (facility/truth,
+  ``facility run`` and sweep cases by default) it becomes facility minus truth, the virtual
+  systems' kinetic energy at the common end (facility.truth.block.energy_block), and the
+  observer's estimate moves to ``observer_emulation_energy_J``.
 * ``restitution``: exit over entry normal speed of the client's COM along the bumper normal.
 * ``identified_loop_delay_s``: the facility's effective loop delay (facility.passivity.delay_id);
   null in orbit (no loop).
@@ -120,7 +123,7 @@ def facility_energy_block(trace: dict, client_mass_kg: float | None = None, clie
     if "port_energy_J" in trace and len(trace["t_s"]) > 0:
         E = np.asarray(trace["port_energy_J"], float)
         out.update({"port_energy_min_J": float(E.min()), "emulation_energy_J": float(-E[-1]),
-                    "energy_estimate": "observer (-E at the end); facility minus truth needs the orbit run"})
+                    "energy_estimate": "observer (-E at the end); facility minus truth needs the orbit truth (facility/truth)"})
         if client_mass_kg is not None and "client_linvel_x" in trace:
             ke = client_kinetic_energy_J(trace, client_mass_kg, client_inertia_kgm2)
             out.update({"kinetic_energy_in_J": float(ke[0]), "kinetic_energy_out_J": float(ke[-1])})
@@ -162,5 +165,5 @@ def facility_bounce_energy_block(trace: dict, mass_kg: float, inertia_kgm2, norm
     out.update({"port_energy_min_J": float(E.min()), "emulation_energy_J": float(-E[-1]),
                 "kinetic_energy_in_J": float(ke[0]), "kinetic_energy_out_J": float(ke[-1]),
                 "peak_force_N": float(np.linalg.norm(F, axis=1).max()),
-                "energy_estimate": "observer (-E at the end); facility minus truth needs the orbit run"})
+                "energy_estimate": "observer (-E at the end); facility minus truth needs the orbit truth (facility/truth)"})
     return out
