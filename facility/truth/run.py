@@ -69,7 +69,10 @@ def run_truth(scn, run_dir: Path, summary: dict, *, display_dir: Path | None = N
     if why is not None:
         block.update(status="skipped", error=why)
     else:
-        block = _run(scn, run_dir, display, summary, block, cycle, notify)
+        try:
+            block = _run(scn, run_dir, display, summary, block, cycle, notify)
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM outside the truth's loop: the facility run stands
+            block.update(status="interrupted", error="interrupted while the truth was prepared or compared")
     block["wall_s"] = time.perf_counter() - t0
     summary["truth"] = block
     _write_summary(run_dir, summary)
@@ -104,9 +107,6 @@ def _run(scn, run_dir: Path, display: Path, summary: dict, block: dict, cycle: s
     try:
         truth_summary = run_scenario(truth_scn, out, scenario_text=text, source=source, viewer_mode="none",
                                      cycle=cycle)
-    except KeyboardInterrupt:
-        block.update(status="interrupted", error="interrupted before the truth's loop")
-        return block
     except Exception as exc:  # noqa: BLE001 - a failing truth never hides the facility's result
         block.update(status="failed", error=_one_line(f"{type(exc).__name__}: {exc}"))
         print(f"error: orbit truth: {block['error']}", file=sys.stderr)
