@@ -293,7 +293,7 @@ def test_paced_final_table_shows_the_clock_figures_and_the_progress_line_agrees(
     does; the final table carries the paced clock's overruns and lateness."""
     import io
 
-    from facility.cli import _fmt, print_summary
+    from facility.cli_table import _fmt, print_summary
     from facility.run import run_scenario
     from facility.scenario import load_scenario
 
@@ -318,7 +318,7 @@ def test_paced_final_table_shows_the_clock_figures_and_the_progress_line_agrees(
 def _table(path, overrides):
     import io
 
-    from facility.cli import print_summary
+    from facility.cli_table import print_summary
     from facility.run import run_scenario
     from facility.scenario import load_scenario
 
@@ -331,7 +331,7 @@ def _table(path, overrides):
 def test_final_table_says_drift_only_where_momentum_is_conserved():
     """Free motion: drift. A pushed tool: changed by the wrench. A client: the drift of
     servicer + client (momentum.total), the servicer's own change beside it."""
-    from facility.cli import _fmt
+    from facility.cli_table import _fmt
 
     def figures(m):
         return f"{_fmt(m['max_linear_drift_Ns'], ' Ns')}  {_fmt(m['max_angular_drift_Nms'], ' Nms')}"

@@ -308,7 +308,7 @@ def test_an_external_controller_skips_the_truth_and_names_the_command(tmp_path):
 
 
 def test_the_final_table_shows_the_run_against_its_truth(push_run, capsys):
-    from facility.cli import print_summary
+    from facility.cli_table import print_summary
 
     s = json.loads((push_run / "summary.json").read_text())
     print_summary(s)
