@@ -125,6 +125,39 @@ def make_trajectory(scn: Scenario, model: FreeFloatingModel, plant=None):
     relative to the handle (its initial pose from the client block) and the reference is
     carried along by the handle's measured pose, ``plant.handle_pose`` (controllers/
     relative_trajectory.py)."""
+    reference = _waypoint_reference(scn, model, plant)
+    if not scn.hold_at_capture or plant is None:  # no plant: a model warm-up (facility.external.serve)
+        return reference
+    return hold_at_capture(reference, model, plant)
+
+
+def hold_at_capture(reference, model: FreeFloatingModel, plant):
+    """``reference`` latched at the gripper's closing, held in the servicer's satellite frame
+    (controllers/capture_hold.py): the plant
+    passes the grasp signal (``plant.gripper_closed``) and the state being controlled
+    (``plant.servicer_state``), from which the flight software's model (``model``'s
+    Pinocchio model, its own data) computes the tool's measured pose once, at the latch."""
+    from controllers.capture_hold import HoldAtCapture
+
+    if plant is None or not hasattr(plant, "gripper_closed"):
+        raise ModelError("trajectory.hold_at_capture needs a plant with a gripper")
+    from controllers.free_floating import quat_wxyz_to_matrix
+
+    fk = FreeFloatingModel(model.model)
+
+    def tool_pose():
+        fk.update(plant.servicer_state())
+        return fk.ee_pos_m, fk.ee_rot
+
+    def satellite_frame():  # the servicer's measured base: the stack is held rigid in it
+        s = plant.servicer_state()
+        return s.base_pos_m, quat_wxyz_to_matrix(s.base_quat_wxyz), s.base_lin_vel_mps, s.base_ang_vel_radps
+
+    return HoldAtCapture(reference, plant.gripper_closed, tool_pose, satellite_frame)
+
+
+def _waypoint_reference(scn: Scenario, model: FreeFloatingModel, plant):
+    """The waypoints' reference, inertial or carried by the handle (make_trajectory)."""
     model.update(initial_state(scn))
     wps = [Waypoint(w.t_s, tuple(w.pos_offset_m), tuple(w.euler321_deg)) for w in scn.trajectory.waypoints]
     if scn.trajectory.relative_to is None:

@@ -305,6 +305,15 @@ class FacilityPlant(MujocoPlant):
         if self._port is not None and self._port.max_emulation_energy_J is not None and self._energy_rule_armed:
             self._energy_rule(k)
 
+    def servicer_state(self) -> ServicerState:
+        """The virtual base state the last ``base_state`` returned (the instant being controlled)."""
+        return self._state
+
+    def gripper_closed(self) -> bool:
+        """True once the lab's gripper has closed (False without one): the flight software's grasp signal."""
+        g = None if self.client is None else self.client.gripper
+        return g is not None and g.closed
+
     def handle_pose(self):
         """The client handle's pose and twist for the flight software (``relative_to:
         client_handle``): the virtual client's, as the facility computer knows it."""

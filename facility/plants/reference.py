@@ -89,6 +89,7 @@ class ReferencePlant(MujocoPlant):
         self._rot = np.zeros(9)
         self.client = None
         self.gripper = None
+        self._state: ServicerState | None = None  # the last base_state (servicer_state)
         self.bumper = None
         self.initial_momentum = None if initial_momentum is None or not np.any(initial_momentum) \
             else np.asarray(initial_momentum, float)
@@ -181,7 +182,7 @@ class ReferencePlant(MujocoPlant):
         mujoco.mju_quat2Mat(self._rot, quat)
         rot = self._rot.reshape(3, 3)
         # MuJoCo's free joint: linear velocity in world axes, angular in body axes.
-        return ServicerState(
+        self._state = ServicerState(
             base_pos_m=d.qpos[qa : qa + 3].copy(),
             base_quat_wxyz=quat,
             base_lin_vel_mps=d.qvel[va : va + 3].copy(),
@@ -189,6 +190,15 @@ class ReferencePlant(MujocoPlant):
             q_rad=meas.q_rad,
             qd_radps=meas.qd_radps,
         )
+        return self._state
+
+    def servicer_state(self) -> ServicerState:
+        """The state the last ``base_state`` returned (the instant being controlled)."""
+        return self._state
+
+    def gripper_closed(self) -> bool:
+        """True once the gripper has closed (False without one): the flight software's grasp signal."""
+        return self.gripper is not None and self.gripper.closed
 
     def actuate(self, tau_cmd_Nm: np.ndarray) -> None:
         self.lwr.drive(self.data, tau_cmd_Nm, self.meas)

@@ -111,6 +111,7 @@ class TrajectoryCfg(Strict):
 
     waypoints: tuple[WaypointCfg, ...] = Field(description="at least one waypoint, times increasing")
     relative_to: Literal["client_handle"] | None = Field(None, description="null: offsets from the start tool pose in the inertial frame; client_handle: the tool pose relative to the client's grasp handle, offsets in the handle's axes, carried along by the handle's measured pose (as a camera gives it; needs client:)")
+    hold_at_capture: bool | None = Field(None, description="when the gripper closes, hold the tool's measured pose from that cycle on (relative to the handle with relative_to, else inertial; zero twist and acceleration; controllers/capture_hold.py, docs/contact.md); null: on when client.gripper is given; true needs client.gripper")
 
     @field_validator("waypoints")
     @classmethod
@@ -225,7 +226,17 @@ class Scenario(Strict):
     def _relative_needs_the_client(cls, v, info):
         if v.relative_to is not None and info.data.get("client", "missing") is None:
             raise ValueError(f"relative_to: {v.relative_to} needs a client (the client: block)")
+        client = info.data.get("client")
+        if v.hold_at_capture and (client is None or client.gripper is None):
+            raise ValueError("hold_at_capture: true needs a gripper (client.gripper)")
         return v
+
+    @property
+    def hold_at_capture(self) -> bool:
+        """Whether the reference holds the tool's pose once the gripper closes (default: with a gripper)."""
+        h = self.trajectory.hold_at_capture
+        has_gripper = self.client is not None and self.client.gripper is not None
+        return has_gripper if h is None else h
 
     @property
     def servicer_initial_momentum(self) -> tuple[float, ...]:
