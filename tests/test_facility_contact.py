@@ -142,7 +142,11 @@ def test_sensor_noise_is_what_remains_between_the_compensated_readings_and_the_t
 
 def test_capture_tumbling_on_the_facility_holds_the_stack_and_its_momentum(tmp_path):
     # Shortened to 9 s (the capture is at ~6.5 s; 2.5 s of held stack are enough for the figures).
-    s, tr = _run(tmp_path, "capture_tumbling_hil", {"duration_s": 9.0})
+    # The hold at capture off (the law as it was): with it on, the held stack carries a
+    # ~28 Hz, ~6 um vibration of the virtual grasp against the virtual handle (1.3 mm/s
+    # peak of 1 ms differences) that this per-sample bound would read as motion;
+    # tests/test_capture_hold.py checks the held stack (docs/contact.md, Hold at capture).
+    s, tr = _run(tmp_path, "capture_tumbling_hil", {"duration_s": 9.0, "trajectory.hold_at_capture": False})
     assert s["status"] == "ok", s.get("safety_stop")  # inside every limit of both robots
     c = s["contact"]
     assert c["captured"] and 6.0 < c["capture_t_s"] < 7.5
