@@ -4,8 +4,10 @@
 # the tool pose relative to the client's grasp handle, carried along by the handle's
 # measured pose (trajectory.relative_to; controllers/relative_trajectory.py): the tool
 # first follows the handle at 10 cm, then closes in on it; the gripper closes when the
-# grasp point is within 5 mm of the handle and slower than 5 mm/s relative to it, and the
-# controller, its reference still the handle, holds the stack together.
+# grasp point is within 5 mm of the handle and slower than 5 mm/s relative to it; from that
+# cycle the reference holds the tool's measured pose in the servicer's satellite frame
+# (trajectory.hold_at_capture, on by default with a gripper: controllers/capture_hold.py,
+# docs/contact.md), so the arm holds the stack's shape.
 extends: paper_sim_jt.yaml
 name: capture_tumbling_sim
 description: JT tracks the handle of a client tumbling at 3 deg/s, the gripper closes on it, the stack is held (orbit truth)
