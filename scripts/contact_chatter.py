@@ -93,6 +93,13 @@ VARIANTS = {
     "lab_client_servo_x2": ("contact_push_hil", {}, _servo("client", 2.0), False),
     "lab_servicer_servo_x0.5": ("contact_push_hil", {}, _servo("servicer", 0.5), False),
     "lab_true_base_to_the_controller": ("contact_push_hil", {}, None, True),
+    "lab_zero_g_both_kukas_immovable": ("contact_push_hil", {"facility.gravity_compensation": False},
+                                        lambda p: (_zero_g(p), _immovable("client")(p), _immovable("servicer")(p)), False),
+    "lab_zero_g_both_kukas_immovable_true_base": ("contact_push_hil", {"facility.gravity_compensation": False},
+                                                  lambda p: (_zero_g(p), _immovable("client")(p), _immovable("servicer")(p)), True),
+    "lab_zero_g_both_kukas_immovable_true_base_rk4": ("contact_push_hil", {"facility.gravity_compensation": False},
+                                                      lambda p: (_zero_g(p), _immovable("client")(p), _immovable("servicer")(p),
+                                                                 _integrator(INT.mjINT_RK4)(p)), True),
 }
 
 
