@@ -237,3 +237,16 @@ def test_without_wrench_feedback_the_virtual_servicer_misses_the_recoil(tmp_path
     assert abs(s["base"]["max_displacement_m"] - dr) > 0.5 * dr
     tot = s["momentum"]["total"]
     assert tot["max_linear_drift_Ns"] == pytest.approx(s["contact"]["impulse_Ns"], rel=0.02)
+
+
+def test_row_0_raw_ft_readings_carry_the_held_tools_and_mockups_weight(tmp_path):
+    # Row 0 is sampled before any torque is commanded; the raw readings must be those of the
+    # robots holding still (the tool's 2 kg and the mockup's 30 kg under 1 g: closed form),
+    # not of the reset's forward pass with every actuator at zero (docs/contact.md).
+    s, tr = _run(tmp_path, "contact_push_hil", {"duration_s": 0.01})
+    scn = load_scenario(SCENARIO_DIR / "contact_push_hil.yaml")
+    g = 9.81
+    for prefix, mass in (("ft_wrist", scn.arm.tool.mass_kg), ("ft_client", scn.facility.client_robot.mockup.mass_kg)):
+        f = columns(tr, prefix, W6[:3])
+        assert np.linalg.norm(f[0]) == pytest.approx(mass * g, rel=1e-6), prefix
+        assert np.allclose(columns(tr, prefix, W6)[0], columns(tr, prefix, W6)[1], atol=1e-3 * mass * g), prefix

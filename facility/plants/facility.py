@@ -224,6 +224,21 @@ class FacilityPlant(MujocoPlant):
             self.client.servo_gains(m, d)
             mujoco.mj_forward(m, d)
             self.client.reset(m, d)
+        if self.ft is not None or self.client is not None:
+            self._held_sensors()
+
+    def _held_sensors(self) -> None:
+        """Row 0's F/T readings with the robots held at t = 0 (qacc = 0, through mj_inverse),
+        not those of the reset's forward pass, which ran with ctrl = 0 (every axis falling)
+        before any torque was commanded: the raw wrist and flange readings of row 0 then
+        carry the tool's and the mockup's weight as every later row does. Only the sensors and
+        the accelerations MuJoCo derives change; its warm start is restored, so step 0 (whose
+        mj_step evaluates the state again with the commanded torques) is unchanged."""
+        m, d = self.model, self.data
+        warm = d.qacc_warmstart.copy()
+        d.qacc[:] = 0.0
+        mujoco.mj_inverse(m, d)
+        d.qacc_warmstart[:] = warm
 
     def _start_moving(self, st: ServicerState) -> None:
         """A tumbling start: the KUKA moves from row 0 with the flange twist the virtual
