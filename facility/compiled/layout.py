@@ -6,7 +6,7 @@ import numpy as np
 
 from facility.compiled import kernels as K
 
-__all__ = ["Workspace", "pack_trajectory"]
+__all__ = ["Workspace", "pack_trajectory", "facility_sizes"]
 
 
 def pack_trajectory(traj) -> np.ndarray:
@@ -32,16 +32,28 @@ def _sizes(n: int, nv: int, ncol: int, ng: int) -> list[int]:
             3, 9, 6, 6]                    # the reference: pos, rot, twist, accel
 
 
+def facility_sizes(queue_cap: int, n_friction: int) -> list[int]:
+    """The facility cycle's extra blocks (facility.compiled.facility_kernels.F_* order)."""
+    n = 7
+    return [6, 6, 6, 3, 3, 9, n,               # KUKA q, qd, q_cmd, flange, lab base pos, rot, tau_d
+            6, 6, 4, 6, 3, 3, n + 7, 6,        # integrator: v_b, v_b prev, quat prev, h, com_b, com_i, q_pin, scalars
+            9, 3, 9, 3,                        # the pose chain's T_inertial_lab and T_mount^-1
+            6, 6, 6, 6, 6, 6, 6,               # KUKA servo: kp, kd, ki, integral, limit, tau, bias
+            6 * queue_cap, 6, 6, 6, 6, 6, 6, 6,  # command interface: queue, prev, last, delta, ramp, out, vel, pending
+            n_friction, n_friction, n_friction, n_friction, n_friction]  # friction: gear, M^-1, F_c, F_s, v_s
+
+
 class Workspace:
     """``ws`` and ``ix`` for one run, with numpy views of its blocks by name.
 
     Args:
-        n: joints; ncol: trace columns; ng: the supervisor's derived checks; groups (ng, 4).
+        n: joints; ncol: trace columns; ng: the supervisor's derived checks; groups (ng, 4);
+        extra_sizes: blocks after the reference cycle's (the facility's: facility_sizes).
     """
 
-    def __init__(self, n: int, ncol: int, groups: np.ndarray) -> None:
+    def __init__(self, n: int, ncol: int, groups: np.ndarray, extra_sizes: tuple | list = ()) -> None:
         ng = int(groups.shape[0])
-        sizes = _sizes(n, n + 6, ncol, ng)
+        sizes = _sizes(n, n + 6, ncol, ng) + list(extra_sizes)  # extra: the facility's blocks (facility_sizes)
         offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         self.ws = np.zeros(int(offsets[-1]))
         self.n = n

@@ -21,7 +21,7 @@ from functools import lru_cache
 
 import mujoco
 
-__all__ = ["libmujoco", "mj_step_fn", "mju_quat2mat_fn"]
+__all__ = ["libmujoco", "mj_step_fn", "mj_forward_fn", "mju_quat2mat_fn", "mju_mat2quat_fn", "mju_rotvecquat_fn"]
 
 
 @lru_cache(maxsize=1)
@@ -49,5 +49,32 @@ def mju_quat2mat_fn():
     """``void mju_quat2Mat(mjtNum res[9], const mjtNum quat[4])`` (the reference plant's base attitude)."""
     f = libmujoco().mju_quat2Mat
     f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    f.restype = None
+    return f
+
+
+@lru_cache(maxsize=1)
+def mj_forward_fn():
+    """``void mj_forward(const mjModel* m, mjData* d)`` (the friction's fresh-data case)."""
+    f = libmujoco().mj_forward
+    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    f.restype = None
+    return f
+
+
+@lru_cache(maxsize=1)
+def mju_mat2quat_fn():
+    """``void mju_mat2Quat(mjtNum quat[4], const mjtNum mat[9])`` (the facility's lab_base_quat columns)."""
+    f = libmujoco().mju_mat2Quat
+    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    f.restype = None
+    return f
+
+
+@lru_cache(maxsize=1)
+def mju_rotvecquat_fn():
+    """``void mju_rotVecQuat(mjtNum res[3], const mjtNum vec[3], const mjtNum quat[4])`` (the virtual base's twist)."""
+    f = libmujoco().mju_rotVecQuat
+    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
     f.restype = None
     return f

@@ -13,26 +13,30 @@ import time
 import numpy as np
 
 from facility.rt_loop.loop import LoopResult, StopRequest, _controlled_stop, _HeldOutput, fault_status
+from facility.safety.supervisor import Violation
 
 __all__ = ["run_compiled_loop"]
 
 
 def run_compiled_loop(cycle, steps: int, dt_s: float, recorder, clock, stop: StopRequest | None = None,
                       profile: bool = False, on_block=None, ramp_steps: int = 0) -> LoopResult:
-    """Run ``steps`` cycles of ``cycle`` (facility.compiled.reference.ReferenceCycle).
+    """Run ``steps`` cycles of ``cycle`` (facility.compiled.reference.ReferenceCycle or
+    facility.compiled.facility.FacilityCycle).
 
-    Profiling splits a cycle into ``cycle.stages``: the reference sample, the Pinocchio
-    calls, the compiled pass (controller algebra, actuators, row, check, mj_step, next
-    sensing) and the every-100-rows viewer/progress call.
+    Profiling splits a cycle into ``cycle.stages`` (the reference's: the Python glue, the
+    Pinocchio calls, the compiled pass (controller algebra, actuators, row, check, mj_step,
+    next sensing); the facility's: facility.compiled.facility), the last one the
+    every-100-rows viewer/progress call.
     """
     stop = stop or StopRequest()
     plant, controller, supervisor = cycle.plant, cycle.controller, cycle.supervisor
     flexible = plant.joints == "flexible"
-    c = 55 + (14 if flexible else 0)  # the cycle_us column (no extra columns on a compiled run)
+    n_extra = getattr(cycle, "n_extra", 0)  # the plant's extra columns the compiled pass writes (facility: 35)
+    c = 55 + (14 if flexible else 0) + n_extra  # the cycle_us column
     stage_ns = np.zeros((steps, len(cycle.stages)), dtype=np.int64) if profile else None
     perf = time.perf_counter_ns
     status, violation, k = "ok", None, 0
-    marks = np.zeros(2, dtype=np.int64) if profile else None
+    marks = np.zeros(len(cycle.stages) - 2, dtype=np.int64) if profile else None
     step = cycle.make_step(marks)
     flush = recorder.flush_rows
     row_of = recorder.row
@@ -49,9 +53,12 @@ def run_compiled_loop(cycle, steps: int, dt_s: float, recorder, clock, stop: Sto
             code = step(k * dt_s, row)
             t8 = perf()
             row[c] = (t8 - t0) * 1e-3
-            if code >= 0:
-                cycle.sync(code)
-                violation = supervisor.violation(code, k * dt_s)
+            refused = getattr(cycle, "refused", None)  # a Python stage's SafetyStop (the facility's KUKA IK)
+            if code >= 0 or refused is not None:
+                cycle.sync(code if code >= 0 else None)
+                # As the readable loop: the stage's own failure is the cause unless the row broke a rule too.
+                violation = (Violation.from_safety_stop(refused, k * dt_s, "safety_stop") if code < 0
+                             else supervisor.violation(code, k * dt_s))
                 k += 1
                 break
             t9 = t8
@@ -59,7 +66,9 @@ def run_compiled_loop(cycle, steps: int, dt_s: float, recorder, clock, stop: Sto
                 on_block(k + 1)
                 t9 = perf()
             if profile:
-                stage_ns[k] = (marks[0] - t0, marks[1] - marks[0], t8 - marks[1], t9 - t8)
+                stage_ns[k, 0] = marks[0] - t0
+                stage_ns[k, 1:-2] = np.diff(marks)
+                stage_ns[k, -2:] = (t8 - marks[-1], t9 - t8)
             if stop.requested:
                 status = stop.reason
                 k += 1
@@ -72,7 +81,7 @@ def run_compiled_loop(cycle, steps: int, dt_s: float, recorder, clock, stop: Sto
                 held = _HeldOutput(len(cycle.last_tau))
                 k, violation.stop_note = _controlled_stop(plant, controller, trajectory_sampler(cycle), recorder,
                                                           k, dt_s, cycle.last_tau.copy(), ramp_steps, clock, flexible,
-                                                          0, held, controller.out)
+                                                          n_extra, held, controller.out)
             else:
                 violation.stop_note = "no controlled stop: the simulated state is not trustworthy"
     except Exception as exc:  # noqa: BLE001 - a fault ends the run, the trace is kept

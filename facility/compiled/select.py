@@ -24,15 +24,22 @@ def compiled_cycle(choice: str, plant, controller, trajectory, supervisor, viewe
         mj_step_fn()
     except (OSError, AttributeError) as exc:  # no libmujoco beside the bindings
         return None, f"MuJoCo's C library is not reachable through ctypes ({exc})"
-    from facility.compiled.reference import reference_cycle
     from facility.compiled.warmup import ensure_warm, warmed
+    from facility.plants.facility import FacilityPlant
 
-    got = reference_cycle(plant, controller, trajectory, supervisor)
+    if isinstance(plant, FacilityPlant):
+        from facility.compiled.facility import facility_cycle
+
+        kind, got = "facility", facility_cycle(plant, controller, trajectory, supervisor)
+    else:
+        from facility.compiled.reference import reference_cycle
+
+        kind, got = "reference", reference_cycle(plant, controller, trajectory, supervisor)
     if isinstance(got, str):
         return None, got
-    if not warmed():
+    if not warmed(kind):
         if choice != "compiled":
             return None, ("the compiled cycle's kernels were not in numba's cache yet (first run): they are "
                           "compiling in the background for the next runs")
-        ensure_warm()  # asked for: compiled here, before the clock starts
+        ensure_warm(kind)  # asked for: compiled here, before the clock starts
     return got, ""

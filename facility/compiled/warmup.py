@@ -23,67 +23,89 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["warm_up", "dispatchers", "takes_compiled_cycle", "prepare", "warmed", "ensure_warm"]
+__all__ = ["warm_up", "warm_up_facility", "dispatchers", "takes_compiled_cycle", "prepare", "warmed", "ensure_warm"]
 
 _STATE = {"warmed": False}
 _LOCK_STALE_S = 900.0  # a background compile takes ~10-30 s on 2 shared cores; older locks are abandoned ones
 
 
 def takes_compiled_cycle(scn) -> bool:
-    """Whether ``scn``'s stages all have a compiled form (facility.compiled.reference's test, on the scenario)."""
-    return (scn.plant == "reference" and getattr(scn, "client", None) is None and scn.arm.tool is None
-            and not scn.faults and scn.arm.friction.model != "stribeck"
-            and scn.controller.type in ("jacobian_transpose", "feedback_linearization")
-            and getattr(scn.trajectory, "relative_to", None) is None)
+    """Whether ``scn``'s stages all have a compiled form (facility.compiled.reference's and
+    facility.compiled.facility's tests, on the scenario)."""
+    common = (getattr(scn, "client", None) is None and scn.arm.tool is None and not scn.faults
+              and scn.controller.type in ("jacobian_transpose", "feedback_linearization")
+              and getattr(scn.trajectory, "relative_to", None) is None)
+    if scn.plant == "facility":  # Stribeck friction on the rotors only (flexible joints)
+        return (common and scn.facility.base_integrator == "momentum" and not scn.wrench_feedback
+                and (scn.arm.friction.model != "stribeck" or scn.arm.joints == "flexible"))
+    return common and scn.plant == "reference" and scn.arm.friction.model != "stribeck"
 
 
-def dispatchers() -> list:
+def _kind(scn) -> str:
+    return "facility" if scn.plant == "facility" else "reference"
+
+
+def dispatchers(kind: str = "reference") -> list:
+    """The kernels of ``kind``'s compiled cycle ("reference" or "facility") whose cache decides a warm start."""
     from facility.compiled import kernels as K
 
+    if kind == "facility":
+        from facility.compiled import facility_kernels as FK
+
+        return [FK.lab_sense_into, FK.base_into, FK.lab_actuate_step_into, K.task_into, K.sample_into]
     return [K.sense_into, K.task_into, K.actuate_step_into, K.sample_into]
 
 
-def warmed() -> bool:
-    """Whether this process has the compiled cycle's kernels loaded (the cycle may be taken)."""
-    return _STATE["warmed"]
+def _key(kind: str) -> str:
+    return "warmed" if kind == "reference" else kind
 
 
-def _lock_path() -> Path:
+def warmed(kind: str = "reference") -> bool:
+    """Whether this process has ``kind``'s compiled cycle's kernels loaded (the cycle may be taken)."""
+    return _STATE.get(_key(kind), False)
+
+
+def _lock_path(kind: str = "reference") -> Path:
     from facility.compiled import kernels as K
 
     try:
         folder = Path(K.sense_into._cache._cache_path)
     except AttributeError:  # numba's internals moved: beside the sources
         folder = Path(K.__file__).parent / "__pycache__"
-    return folder / "facility_compiled_warmup.lock"
+    return folder / ("facility_compiled_warmup.lock" if kind == "reference" else f"facility_compiled_{kind}.lock")
 
 
-def _cache_missing() -> bool:
+def _cache_missing(kind: str = "reference") -> bool:
     from facility.warmup import _cache_missing as missing
 
-    return missing(dispatchers())
+    return missing(dispatchers(kind))
 
 
 def prepare(scn) -> None:
     """Before a run of ``scn`` that would take the compiled cycle: load its kernels if they
     are cached (fast), else leave the run on the readable stages and compile them in the background."""
-    if _STATE["warmed"]:
+    kind = _kind(scn)
+    if warmed(kind):
         return
-    if not _cache_missing():
-        ensure_warm()
+    if not (_cache_missing(kind) if kind == "facility" else _cache_missing()):
+        ensure_warm(kind)
         return
-    _compile_in_background()
+    _compile_in_background(kind) if kind == "facility" else _compile_in_background()
 
 
-def ensure_warm() -> None:
-    """Compile (or load) the kernels in this process."""
-    if not _STATE["warmed"]:
+def ensure_warm(kind: str = "reference") -> None:
+    """Compile (or load) ``kind``'s kernels in this process (only those: a run compiles what it uses)."""
+    if warmed(kind):
+        return
+    if kind == "facility":
+        warm_up_facility()
+    else:
         warm_up(False, "jacobian_transpose")  # one specialization serves every law and joint kind (ix flags)
-        _STATE["warmed"] = True
+    _STATE[_key(kind)] = True
 
 
-def _compile_in_background() -> None:
-    lock = _lock_path()
+def _compile_in_background(kind: str = "reference") -> None:
+    lock = _lock_path(kind)
     try:
         lock.parent.mkdir(parents=True, exist_ok=True)
         if lock.exists() and time.time() - lock.stat().st_mtime > _LOCK_STALE_S:
@@ -94,7 +116,7 @@ def _compile_in_background() -> None:
     os.close(fd)
     code = ("import os\ntry:\n    os.nice(10)\nexcept OSError:\n    pass\n"
             "from facility.compiled.warmup import ensure_warm\n"
-            f"try:\n    ensure_warm()\nfinally:\n    os.unlink({str(lock)!r})\n")
+            f"try:\n    ensure_warm({kind!r})\nfinally:\n    os.unlink({str(lock)!r})\n")
     try:
         subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                          stderr=subprocess.DEVNULL, start_new_session=True, env=dict(os.environ))
@@ -132,3 +154,48 @@ def warm_up(flexible: bool, law: str) -> None:
                                mj_step_fn(), q2m, 0, 0)
     if code != 0:
         raise RuntimeError(f"compiled cycle warm-up: expected the dummy row to fail its first bound, got {code}")
+
+
+def warm_up_facility() -> None:
+    """Compile the facility cycle's kernels (facility.compiled.facility_kernels) for the types a
+    run passes: MjData's arrays (1-D, and xpos/xmat/site_xpos 2-D), Pinocchio's centroidal map
+    (C-ordered 6 x 13) and COM, the ctypes functions of facility.compiled.mjc; the dummy row
+    fails its first bound, so nothing is stepped. The reference cycle's task_into and
+    sample_into come with it (the facility calls them too)."""
+    from facility.compiled import facility_kernels as FK
+    from facility.compiled import kernels as K
+    from facility.compiled.layout import Workspace, facility_sizes
+    from facility.compiled.mjc import (mj_forward_fn, mj_step_fn, mju_mat2quat_fn, mju_quat2mat_fn,
+                                       mju_rotvecquat_fn)
+
+    ncol = 105  # 55 + 14 of flexible joints + the facility's 35 + cycle_us
+    w = Workspace(7, ncol, np.zeros((0, 4), dtype=np.int64), facility_sizes(1, 7))
+    for slot in (K.I_QQ, K.I_QV, K.I_ACT, K.I_TQ, K.I_TV):
+        w.set_addresses(slot, np.arange(7))
+    w.block(K.B_BQUAT)[0] = 1.0
+    w.block(K.B_LO)[0] = 1.0  # row[0] = t_s = 0 < 1: the check fails, nothing is stepped
+    w.block(K.B_HI)[:] = np.inf
+    w.block(K.B_LIM)[:] = 1.0
+    fx = np.zeros(64, dtype=np.int64)
+    for slot, o in ((FK.X_KQ, 32), (FK.X_KV, 38), (FK.X_KACT, 44), (FK.X_FDOF, 50), (FK.X_FACT, 50),
+                    (FK.X_FMADR, 50), (FK.X_QT, 57)):
+        fx[slot] = o
+    fx[FK.X_CAP], fx[FK.X_PERIOD], fx[FK.X_C0], fx[FK.X_NF] = 1, 1, 55, 7
+    qpos, qvel, ctrl, nv = np.zeros(40), np.zeros(40), np.zeros(20), 40
+    xpos, xmat, site = np.zeros((4, 3)), np.tile(np.eye(3).ravel(), (4, 1)), np.zeros((4, 3))
+    rotvec, q2m, m2q = mju_rotvecquat_fn(), mju_quat2mat_fn(), mju_mat2quat_fn()
+    FK.lab_sense_into(w.ws, w.ix, fx, qpos, qvel, ctrl, xpos, xmat, site)
+    A = np.zeros((6, 13))
+    A[:, :6] = np.eye(6)
+    FK.base_into(w.ws, w.ix, A, np.zeros(3), True, rotvec)
+    J = np.zeros((6, 13))
+    J[:, 6:12] = np.eye(6)
+    traj = np.array([0.0, 1.0, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1])
+    K.task_into(w.ws, w.ix, J, np.eye(4), traj, 0.0)
+    warn = np.zeros(8, dtype=np.int32)[::2]
+    code = FK.lab_actuate_step_into(w.ws, w.ix, fx, qpos, qvel, ctrl, np.zeros(nv), np.zeros(nv), np.ones(nv),
+                                    np.zeros(nv), xpos, xmat, site, np.zeros(7), np.zeros(ncol), warn,
+                                    np.ones(4, dtype=np.bool_), 0.0, 0, mj_step_fn(), mj_forward_fn(), m2q, 0, 0)
+    del q2m
+    if code != 0:
+        raise RuntimeError(f"facility compiled cycle warm-up: expected the dummy row to fail its first bound, got {code}")

@@ -181,13 +181,7 @@ class KukaRig:
             return
         cmd = self.cmd
         if cmd.is_send_cycle(k):  # IK at the KUKA period
-            q_cmd = self.ik.solve(target(), self._q_warm)
-            self.kin.check_velocity(self._q_prev_cmd, q_cmd, cmd.period_cycles * self.dt_s)
-            # Warm start of the next solve: the last two solutions extrapolated, as the
-            # base moves smoothly (most solves then converge in one iteration or none).
-            np.multiply(q_cmd, 2.0, out=self._q_warm)
-            self._q_warm -= self._q_prev_cmd
-            self._q_prev_cmd[:] = q_cmd
+            q_cmd = self.solve_command(target())
             if faults is None:
                 cmd.push(k, q_cmd)
             else:
@@ -204,6 +198,22 @@ class KukaRig:
                 rule="kuka_command_timeout", channel="kuka_command", value=float(missed),
                 limit=float(allowed), t_s=k * self.dt_s)
         self._servo(d, q_c, qd_c)
+
+    def solve_command(self, T_base_flange: pin.SE3) -> np.ndarray:
+        """A send cycle's joint command for the flange pose ``T_base_flange``: the IK warm-started
+        from the last two solutions, its joint speeds checked (the compiled cycle calls it too).
+
+        Raises:
+            SafetyStop: IK unreachable, a joint limit or speed.
+        """
+        q_cmd = self.ik.solve(T_base_flange, self._q_warm)
+        self.kin.check_velocity(self._q_prev_cmd, q_cmd, self.cmd.period_cycles * self.dt_s)
+        # Warm start of the next solve: the last two solutions extrapolated, as the
+        # base moves smoothly (most solves then converge in one iteration or none).
+        np.multiply(q_cmd, 2.0, out=self._q_warm)
+        self._q_warm -= self._q_prev_cmd
+        self._q_prev_cmd[:] = q_cmd
+        return q_cmd
 
     def _servo(self, d: mujoco.MjData, q_c: np.ndarray, qd_c: np.ndarray) -> None:
         self.q_cmd[:] = q_c

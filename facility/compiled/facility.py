@@ -1,0 +1,340 @@
+"""The facility plant's cycle in compiled form: which runs it takes, and its set-up.
+
+``facility_cycle(plant, controller, trajectory, supervisor)`` returns a ``FacilityCycle``
+when every stage of the run has a compiled form, else the reason it has not (the loop
+then runs the readable stages; the summary's ``cycle`` block says which ran and why).
+Compiled so far: the facility's free motion (paper_hil_jt, paper_hil_fl and their
+variants): rigid or flexible joints, Stribeck friction on the rotors, gravity
+compensation, the momentum-form virtual base, the KUKA's command interface and servo,
+the built-in JT and FL laws, the minimum-jerk reference, the supervisor. Not yet: a
+tool, a client (and its bumper, port), faults, wrench feedback, the acceleration-form
+integrator, Stribeck friction on rigid joints (its mass-matrix solve).
+
+The Pinocchio calls stay Python calls, the readable stages' own: the integrator's
+computeCentroidalMap, GravityCompensation (computeGeneralizedGravity), the controller's
+computeAllTerms + updateFramePlacement + getFrameJacobian (FL: + forwardKinematics +
+getFrameClassicalAcceleration), and the KUKA IK (KukaRig.solve_command) at its period.
+Sample 0 of the virtual base is the readable integrator's own step (its first twist
+comes from LAPACK's dgesv, not the compiled 6x6 solve of the later samples).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from controllers.free_floating import ServicerState
+from facility.compiled import facility_kernels as FK
+from facility.compiled import kernels as K
+from facility.compiled.layout import Workspace, facility_sizes, pack_trajectory
+from facility.compiled.reference import ReferenceCycle, _CONTROLLER_STAGES, _PLANT_STAGES, _replaced
+from facility.errors import SafetyStop
+
+__all__ = ["FacilityCycle", "facility_cycle"]
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_N_EXTRA = 35  # FacilityPlant.extra_channels without tool, client, bumper, port
+
+
+def facility_cycle(plant, controller, trajectory, supervisor):
+    """A ``FacilityCycle`` for this run, or a string saying why the run has none."""
+    from controllers.feedback_linearization import FeedbackLinearizationController
+    from controllers.jacobian_transpose import JacobianTransposeController
+    from controllers.trajectory import MinimumJerkTrajectory
+
+    if supervisor is None:
+        return "no supervisor"
+    for what, present in (("a client", plant.client is not None), ("arm.tool", plant.tool is not None),
+                          ("faults", plant.faults is not None), ("a bumper", plant.bumper is not None),
+                          ("wrench feedback", plant.wrench_feedback), ("the client port", plant._port is not None)):
+        if present:
+            return f"{what} has no compiled form on the facility yet"
+    if plant.integrator.mode != "momentum":
+        return f"the {plant.integrator.mode} form of the virtual base has no compiled form (the momentum form has)"
+    fr = plant._friction
+    if fr is not None and not fr._decoupled:
+        return "Stribeck friction on rigid joints (its mass-matrix solve) has no compiled form yet"
+    if type(controller) not in (JacobianTransposeController, FeedbackLinearizationController):
+        return f"controller {getattr(controller, 'name', type(controller).__name__)!r} is not a built-in law (Python speed)"
+    if type(trajectory) is not MinimumJerkTrajectory:
+        return f"reference {type(trajectory).__name__} has no compiled form yet"
+    parts = [(plant, _PLANT_STAGES + ("flange_target", "sense", "hold")), (controller, _CONTROLLER_STAGES),
+             (controller.model, ("update",)), (trajectory, ("sample",)), (plant.integrator, ("step",)),
+             (plant.kuka, ("command", "solve_command", "read", "_servo")), (plant.lwr, ("read", "drive")),
+             (plant.kuka.cmd, ("push", "current"))]
+    if plant.gravity is not None:
+        parts.append((plant.gravity, ("__call__",)))
+    if fr is not None:
+        parts.append((fr, ("apply",)))
+    for obj, names in parts:
+        name = _replaced(obj, names)
+        if name is not None:
+            return f"{type(obj).__name__}.{name} is not its own (patched or overridden): the readable stages run it"
+    if controller.model.n != 7 or controller.model.model.nv != 13 or plant.integrator.model.nv != 13:
+        return "the compiled cycle is written for the 7-joint LWR on a free-flying base"
+    if len(plant.extra_channels()) != _N_EXTRA or plant.kuka.cmd.max_extra_delay_periods:
+        return "the facility's extra channels are not the free-motion ones"
+    return FacilityCycle(plant, controller, trajectory, supervisor)
+
+
+class FacilityCycle:
+    """The compiled cycle of one facility-plant run (facility.compiled.facility_kernels).
+
+    It reads and writes the plant's own MjData; the workspace holds what the readable
+    stages keep in the plant (Measurement, the integrator's state, the KUKA's servo and
+    command interface) and the controller: ``sync`` copies it back (before a controlled
+    stop, which runs the readable stages). ``refused``: the SafetyStop a Python stage (the
+    KUKA IK) raised in the last cycle, else None (the runner turns it into the violation).
+    """
+
+    path = "compiled"
+    stages = ("pinocchio_base_gravity", "compiled_base", "pinocchio_controller", "compiled_law", "kuka_ik",
+              "compiled_actuate_step", "viewer")
+    n_extra = _N_EXTRA
+
+    def __init__(self, plant, controller, trajectory, supervisor) -> None:
+        from controllers.feedback_linearization import FeedbackLinearizationController
+        from facility.compiled.mjc import (mj_forward_fn, mj_step_fn, mju_mat2quat_fn, mju_quat2mat_fn,
+                                           mju_rotvecquat_fn)
+
+        self.plant, self.controller, self.trajectory, self.supervisor = plant, controller, trajectory, supervisor
+        self.fm = controller.model
+        self.fl = isinstance(controller, FeedbackLinearizationController)
+        fr = plant._friction
+        self._nf = 0 if fr is None else len(fr.dofs)
+        self.w = Workspace(7, len(supervisor.columns), supervisor.groups,
+                           facility_sizes(plant.kuka.cmd._cap, max(self._nf, 1)))
+        self.fx = np.zeros(FK.X_TABLES + 3 * 6 + 3 * max(self._nf, 1) + plant.kuka.cmd._cap, dtype=np.int64)
+        self.q_pin, self.v_pin = self.w.block(K.B_QPIN), self.w.block(K.B_VPIN)
+        self.M_pin, self.nle = self.fm.data.M, self.fm.data.nle
+        self.step_fn, self.forward_fn = mj_step_fn(), mj_forward_fn()
+        self.mat2quat, self.rotvec, self.quat2mat = mju_mat2quat_fn(), mju_rotvecquat_fn(), mju_quat2mat_fn()
+        self.traj = pack_trajectory(trajectory)
+        self.refused: SafetyStop | None = None
+        self._k = 0
+        b = self.w.block
+        self.state_view = ServicerState(b(K.B_BPOS), b(K.B_BQUAT), b(K.B_BLIN), b(K.B_BANG), b(K.B_Q), b(K.B_QD))
+
+    # ------------------------------------------------------------------ set-up
+    def _load(self) -> None:
+        """The readable objects' state at the start of the run into ``ws`` and ``fx``."""
+        plant, controller, sv = self.plant, self.controller, self.supervisor
+        w, fx = self.w, self.fx
+        ix, b = w.ix, w.block
+        lwr, kuka, cmd, integ = plant.lwr, plant.kuka, plant.kuka.cmd, plant.integrator
+        w.set_addresses(K.I_QQ, lwr.q_adr)
+        w.set_addresses(K.I_QV, lwr.v_adr)
+        w.set_addresses(K.I_ACT, lwr.act)
+        ix[K.I_FLEX] = int(lwr.flexible)
+        ix[K.I_LAW] = K.LAW_FL if self.fl else K.LAW_JT
+        if lwr.flexible:
+            w.set_addresses(K.I_TQ, lwr.th_adr)
+            w.set_addresses(K.I_TV, lwr.thd_adr)
+            b(K.B_K)[:] = lwr.K
+            tl = lwr.torque_loop
+            b(K.B_KTDT)[:] = (tl.kt, tl.dt_s)
+            b(K.B_LIM)[:] = tl.limit_Nm
+        else:
+            b(K.B_LIM)[:] = lwr.tau_limit_Nm
+        if self.fl:
+            b(K.B_KP)[:], b(K.B_KD)[:], b(K.B_MINV)[:] = controller.K_p, controller.K_d, controller.M_inv
+        else:
+            b(K.B_KP)[:], b(K.B_KD)[:] = controller.K_P, controller.K_D
+        b(K.B_DN)[:] = controller.D_n
+        b(K.B_LO)[:], b(K.B_HI)[:] = sv.lo, sv.hi
+        b(K.B_GLIM)[:], b(K.B_GGAIN)[:] = sv.group_limits, sv.group_gains
+        # --- the facility's integers: address tables, ids, flags, the command interface
+        o = FK.X_TABLES
+        for slot, adr, size in ((FK.X_KQ, kuka.q_adr, 6), (FK.X_KV, kuka.v_adr, 6), (FK.X_KACT, kuka.act, 6)):
+            fx[slot] = o
+            fx[o:o + size] = _indices(adr, size)
+            o += size
+        fx[FK.X_LBODY], fx[FK.X_FSITE] = plant._lwr_base_id, kuka.flange_site
+        fx[FK.X_GRAV] = int(plant.gravity is not None)
+        fr = plant._friction
+        fx[FK.X_FRIC] = int(fr is not None)
+        fx[FK.X_NF] = self._nf
+        nfs = max(self._nf, 1)
+        for slot, arr in ((FK.X_FDOF, None if fr is None else fr.dofs), (FK.X_FACT, None if fr is None else fr.act),
+                          (FK.X_FMADR, None if fr is None else fr._madr)):
+            fx[slot] = o
+            if arr is not None:
+                fx[o:o + self._nf] = arr
+            o += nfs
+        if fr is not None:
+            fx[FK.X_FDIAG] = int(fr._decoupled)
+            b(FK.F_FGEAR)[:], b(FK.F_FMINV)[:] = fr.gear, fr._minv
+            b(FK.F_FC)[:], b(FK.F_FS)[:], b(FK.F_FVS)[:] = fr.fc, fr.fs, fr.vs
+        fx[FK.X_PERIOD], fx[FK.X_DELAYC], fx[FK.X_INTERP] = cmd.period, cmd.delay_cycles, int(cmd.interpolate)
+        fx[FK.X_CAP], fx[FK.X_HEAD], fx[FK.X_COUNT] = cmd._cap, cmd._head, cmd._count
+        fx[FK.X_HASLAST] = int(cmd._t_last is not None)
+        fx[FK.X_TLAST] = 0 if cmd._t_last is None else cmd._t_last
+        fx[FK.X_QT] = o
+        fx[o:o + cmd._cap] = cmd._queue_t
+        fx[FK.X_PENDING] = fx[FK.X_REFUSED] = 0
+        fx[FK.X_C0] = 55 + (14 if lwr.flexible else 0)
+        if any(cmd._queue_lost):
+            raise RuntimeError("the compiled command interface has no lost packets (faults keep the readable stages)")
+        # --- the facility's floats
+        b(FK.F_CQ)[:] = cmd._queue_q.ravel()
+        for blk, arr in ((FK.F_CPREV, cmd._prev), (FK.F_CLAST, cmd._last), (FK.F_CDELTA, cmd._delta),
+                         (FK.F_CRAMP, cmd._ramp_vel), (FK.F_COUT, cmd._out), (FK.F_CVEL, cmd._vel),
+                         (FK.F_KQC, kuka.q_cmd), (FK.F_SKP, kuka.kp), (FK.F_SKD, kuka.kd), (FK.F_SKI, kuka.ki),
+                         (FK.F_SINT, kuka._integral), (FK.F_SLIM, kuka.tau_limit), (FK.F_STAU, kuka.tau),
+                         (FK.F_RIL, plant._R_il.ravel()), (FK.F_PIL, plant._p_il), (FK.F_RMI, plant._R_mi.ravel()),
+                         (FK.F_PMI, plant._p_mi), (FK.F_H, integ._h), (FK.F_IQPIN, integ._q_pin)):
+            b(blk)[:] = arr
+        sc = b(FK.F_SCAL)
+        sc[FK.S_DT], sc[FK.S_MASS], sc[FK.S_KDT] = integ.dt_s, integ.mass_kg, kuka.dt_s
+        sc[FK.S_INVRAMP] = cmd._inv_ramp_s
+        sc[FK.S_FDT] = 0.0 if fr is None else fr.dt_s
+        self._k = 0
+        self.refused = None
+
+    def sense(self) -> None:
+        """Load the run's state, then the first cycle's sensing (later ones end ``lab_actuate_step_into``)."""
+        self._load()
+        d = self.plant.data
+        FK.lab_sense_into(self.w.ws, self.w.ix, self.fx, d.qpos, d.qvel, d.ctrl, d.xpos, d.xmat, d.site_xpos)
+
+    def _sample0(self) -> None:
+        """Sample 0 of the virtual base: the readable integrator's step, copied into ``ws``."""
+        integ, b = self.plant.integrator, self.w.block
+        st = integ.step(b(K.B_Q), b(K.B_QD))
+        b(K.B_BPOS)[:], b(K.B_BQUAT)[:] = st.base_pos_m, st.base_quat_wxyz
+        b(K.B_BLIN)[:], b(K.B_BANG)[:] = st.base_lin_vel_mps, st.base_ang_vel_radps
+        b(FK.F_VB)[:], b(FK.F_COMI)[:], b(FK.F_COMB)[:] = integ._vb, integ._com_i, integ._com_b
+        b(FK.F_SCAL)[FK.S_HASH] = float(integ._has_momentum)
+
+    def sync(self, row_code: int | None = None) -> None:
+        """Copy the workspace back into the readable objects (the plant's Measurement, the
+        integrator, the KUKA's servo and command interface, the controller, the supervisor's
+        info of ``row_code``): the controlled stop then runs the readable stages from there."""
+        ReferenceCycle.sync(self, row_code)  # the Measurement, the controller's output and model, the info
+        plant, b, fx = self.plant, self.w.block, self.fx
+        integ, kuka, cmd = plant.integrator, plant.kuka, plant.kuka.cmd
+        st = integ.state
+        st.base_pos_m[:], st.base_quat_wxyz[:] = b(K.B_BPOS), b(K.B_BQUAT)
+        st.base_lin_vel_mps[:], st.base_ang_vel_radps[:] = b(K.B_BLIN), b(K.B_BANG)
+        st.q_rad[:], st.qd_radps[:] = b(K.B_Q), b(K.B_QD)
+        integ._q_prev[:], integ._qd_prev[:] = b(K.B_Q), b(K.B_QD)
+        integ._vb[:], integ._vb_prev[:], integ._quat_prev[:] = b(FK.F_VB), b(FK.F_VBP), b(FK.F_QUATP)
+        integ._com_b[:], integ._com_i[:] = b(FK.F_COMB), b(FK.F_COMI)
+        integ._k = self._k
+        plant._state = st
+        plant._tau_d[:], plant._lab_pos[:] = b(FK.F_TAUD), b(FK.F_LABPOS)
+        plant._lab_rot[:] = b(FK.F_LABROT).reshape(3, 3)
+        kuka.q[:], kuka.qd[:], kuka.q_cmd[:] = b(FK.F_KQ), b(FK.F_KQD), b(FK.F_KQC)
+        kuka.flange_pos[:], kuka.tau[:], kuka._integral[:] = b(FK.F_FLANGE), b(FK.F_STAU), b(FK.F_SINT)
+        cmd._queue_q[...] = b(FK.F_CQ).reshape(cmd._queue_q.shape)
+        cmd._queue_t[:] = [int(x) for x in fx[fx[FK.X_QT]:fx[FK.X_QT] + cmd._cap]]
+        cmd._head, cmd._count = int(fx[FK.X_HEAD]), int(fx[FK.X_COUNT])
+        cmd._t_last = int(fx[FK.X_TLAST]) if fx[FK.X_HASLAST] else None
+        for blk, arr in ((FK.F_CPREV, cmd._prev), (FK.F_CLAST, cmd._last), (FK.F_CDELTA, cmd._delta),
+                         (FK.F_CRAMP, cmd._ramp_vel), (FK.F_COUT, cmd._out), (FK.F_CVEL, cmd._vel)):
+            arr[:] = b(blk)
+        cmd._k_now = max(cmd._k_now, self._k - 1)
+        if plant._friction is not None:
+            plant._friction._minv[:] = b(FK.F_FMINV)
+
+    @property
+    def last_tau(self) -> np.ndarray:
+        return self.w.block(K.B_LAST)
+
+    # ------------------------------------------------------------------ the cycle
+    def make_step(self, marks: np.ndarray | None = None):
+        """The per-cycle function: (t_s, row) -> the supervisor's code. With ``marks`` (int64,
+        len(stages) - 2) it also writes the perf_counter_ns at the end of each stage but the last two."""
+        from controllers.kernels import feedback_linearization_law, jacobian_transpose_law, reduce_free_floating
+
+        plant, w, fx = self.plant, self.w, self.fx
+        ws, ix, blk = w.ws, w.ix, w.block
+        pm, pd, fid = self.fm.model, self.fm.data, self.fm.ee_frame_id
+        nv, n = pm.nv, self.fm.n
+        q_pin, v_pin, M_pin, nle = self.q_pin, self.v_pin, self.M_pin, self.nle
+        M, X = blk(K.B_M).reshape(nv, nv), blk(K.B_X).reshape(6, n)
+        J_star, H_star, C_star = blk(K.B_JS).reshape(6, n), blk(K.B_HS).reshape(n, n), blk(K.B_CS)
+        L_b, L_s = blk(K.B_LB).reshape(6, 6), blk(K.B_LS).reshape(n, n)
+        ee_twist, err, tau, q, qd = blk(K.B_EET), blk(K.B_ERR), blk(K.B_TAU), blk(K.B_Q), blk(K.B_QD)
+        ref_twist, ref_accel = blk(K.B_RTW), blk(K.B_RACC)
+        kp, kd, dn, m_inv = blk(K.B_KP), blk(K.B_KD), blk(K.B_DN), blk(K.B_MINV)
+        pend = blk(FK.F_PEND)
+        d = plant.data
+        qpos, qvel, ctrl, bias, passive, qM, applied = d.qpos, d.qvel, d.ctrl, d.qfrc_bias, d.qfrc_passive, d.M, \
+            d.qfrc_applied
+        xpos, xmat, site_xpos = d.xpos, d.xmat, d.site_xpos
+        sv = self.supervisor
+        warn, warn_mask = sv.warn, sv.warn_mask
+        step_fn, forward_fn, mat2quat, rotvec = self.step_fn, self.forward_fn, self.mat2quat, self.rotvec
+        m_addr, d_addr = plant.model._address, d._address
+        traj = self.traj
+        im, idata, iq = plant.integrator.model, plant.integrator.data, blk(FK.F_IQPIN)
+        centroidal = pin.computeCentroidalMap
+        gravity = plant.gravity
+        R_lab_base = d.xmat[plant._lwr_base_id].reshape(3, 3)  # a view: MjData's buffers stay put
+        no_gravity = np.zeros(n)
+        all_terms, placement, jacobian = pin.computeAllTerms, pin.updateFramePlacement, pin.getFrameJacobian
+        fk, acc = pin.forwardKinematics, pin.getFrameClassicalAcceleration
+        zeros_nv = np.zeros(nv)
+        base, task, finish = FK.base_into, K.task_into, FK.lab_actuate_step_into
+        period = plant.kuka.cmd.period
+        solve, target, state = plant.kuka.solve_command, plant.flange_target, self.state_view
+        fl = self.fl
+        perf = time.perf_counter_ns
+        cyc = self
+
+        def step(t_s, row):
+            k = cyc._k
+            A = centroidal(im, idata, iq)
+            com0 = idata.com[0]
+            g = gravity(q, R_lab_base) if gravity is not None else no_gravity
+            if marks is not None:
+                marks[0] = perf()
+            if k == 0:
+                cyc._sample0()
+            base(ws, ix, A, com0, k > 0, rotvec)
+            if marks is not None:
+                marks[1] = perf()
+            all_terms(pm, pd, q_pin, v_pin)
+            H = placement(pm, pd, fid).homogeneous
+            J = jacobian(pm, pd, fid, _LWA)
+            if fl:
+                fk(pm, pd, q_pin, v_pin, zeros_nv)  # J' v (FreeFloatingModel.drift_acceleration)
+                drift = acc(pm, pd, fid, _LWA).vector
+            if marks is not None:
+                marks[2] = perf()
+            reduce_free_floating(M_pin, nle, J, M, X, J_star, H_star, C_star, L_b, L_s)
+            task(ws, ix, J, H, traj, t_s)
+            if fl:
+                feedback_linearization_law(J_star, L_s, M, nle, J, drift, ee_twist, ref_twist, ref_accel, err,
+                                           kp, kd, m_inv, dn, qd, tau)
+            else:
+                jacobian_transpose_law(J_star, L_s, ee_twist, ref_twist, err, kp, kd, dn, qd, tau)
+            if marks is not None:
+                marks[3] = perf()
+            if k % period == 0:  # the KUKA IK at its period (KukaRig.command's send cycle)
+                try:
+                    pend[:] = solve(target(state))
+                    fx[FK.X_PENDING] = 1
+                except SafetyStop as exc:  # the KUKA cannot follow: recorded, then a controlled stop
+                    cyc.refused = exc
+                    fx[FK.X_REFUSED] = 1
+            if marks is not None:
+                marks[4] = perf()
+            code = finish(ws, ix, fx, qpos, qvel, ctrl, bias, passive, qM, applied, xpos, xmat, site_xpos, g, row,
+                          warn, warn_mask, t_s, k, step_fn, forward_fn, mat2quat, m_addr, d_addr)
+            cyc._k = k + 1
+            return code
+
+        return step
+
+
+def _indices(adr, size: int) -> np.ndarray:
+    if isinstance(adr, slice):
+        adr = np.arange(adr.start, adr.stop, adr.step or 1)
+    adr = np.asarray(adr, dtype=np.int64)
+    if adr.shape != (size,):
+        raise ValueError(f"expected {size} addresses, got {adr.shape}")
+    return adr

@@ -1,0 +1,286 @@
+"""The facility plant's 1 ms cycle as compiled calls around Pinocchio's (issue 15).
+
+Per cycle (facility.compiled.facility.FacilityCycle.make_step), after Pinocchio's
+centroidal map (the virtual base, momentum form) and the gravity torques g(q, R_lab_base):
+
+* ``base_into``: the momentum form's sample (facility.kernels.momentum_form_advance and
+  the readable integrator's ``_finish``: the base twist turned into inertial axes by
+  MuJoCo's own mju_rotVecQuat), then Pinocchio's (q, v) of that state for the controller.
+* Pinocchio's terms, the free-floating reduction, ``task_into`` and the JT/FL law, as on
+  the reference plant (facility.compiled.kernels).
+* At the KUKA period the readable IK (a Python call: Pinocchio's kinematics).
+* ``lab_actuate_step_into``: tau_d = tau + g, the LWR's drive (joint-torque loop or
+  saturation), the KUKA's RSI-like command interface (``_push``, ``_current``: the
+  readable facility.kuka_ik.ik.KukaCommandInterface without faults) and joint servo, the
+  trace row with the facility's 35 extra columns, the supervisor's check; if the row
+  passes, the Stribeck friction, mj_step (its C function) and the next cycle's sensing
+  (``lab_sense_into``: the LWR's encoders and torque sensors, the KUKA's encoders and
+  flange, the lab's LWR base in inertial axes).
+
+Everything calls the readable stages' own kernels on the same numbers in the same order
+(the MuJoCo helpers through their C functions), so the trace is the readable one bit for
+bit (tests/test_compiled_facility.py). The floats live in the reference cycle's workspace
+``ws`` (facility.compiled.layout, blocks F_* after the reference's B_*), the facility's
+integers in a second table ``fx`` (X_* slots).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from controllers.kernels import load_servicer_state
+from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B_EEP, B_EER, B_ERR, B_K, B_KTDT
+from facility.compiled.kernels import B_GGAIN, B_GLIM, B_HI, B_INFO, B_LAST, B_LIM, B_LO, B_Q, B_QD, B_QPIN
+from facility.compiled.kernels import B_RPOS, B_RROT, B_TAU, B_TAUM, B_TH, B_THD, B_TS, B_TSD, B_VPIN
+from facility.compiled.kernels import I_ACT, I_FLEX, I_GROUPS, I_NCOL, I_NG, I_QQ, I_QV, I_TQ, I_TV, _m, _v
+from facility.friction import _friction_into
+from facility.kernels import momentum_form_advance, pose_chain_into, record_row_into, servo_into, torque_loop_into
+from facility.safety.supervisor import check_row
+
+__all__ = ["lab_sense_into", "base_into", "lab_actuate_step_into", "N_FACILITY_BLOCKS"]
+
+# Float blocks after the reference cycle's 44 (layout.facility_sizes gives their sizes)
+(F_KQ, F_KQD, F_KQC, F_FLANGE, F_LABPOS, F_LABROT, F_TAUD,
+ F_VB, F_VBP, F_QUATP, F_H, F_COMB, F_COMI, F_IQPIN, F_SCAL,
+ F_RIL, F_PIL, F_RMI, F_PMI,
+ F_SKP, F_SKD, F_SKI, F_SINT, F_SLIM, F_STAU, F_SBIAS,
+ F_CQ, F_CPREV, F_CLAST, F_CDELTA, F_CRAMP, F_COUT, F_CVEL, F_PEND,
+ F_FGEAR, F_FMINV, F_FC, F_FS, F_FVS) = range(44, 44 + 39)
+N_FACILITY_BLOCKS = 39
+# F_SCAL: integrator dt [s], system mass [kg], h != 0 (1.0/0.0), KUKA servo dt [s], 1 / (period dt) [1/s], friction dt [s]
+S_DT, S_MASS, S_HASH, S_KDT, S_INVRAMP, S_FDT = range(6)
+
+# fx slots: address tables (offsets into fx), ids, flags, the command interface's integer state
+(X_KQ, X_KV, X_KACT, X_LBODY, X_FSITE, X_GRAV, X_FRIC, X_FDIAG, X_NF, X_FDOF, X_FACT, X_FMADR,
+ X_PERIOD, X_DELAYC, X_INTERP, X_CAP, X_HEAD, X_COUNT, X_TLAST, X_HASLAST, X_PENDING, X_REFUSED, X_QT,
+ X_C0) = range(24)
+X_TABLES = 32  # where the address tables and the queue's delivery cycles start
+
+
+@njit(cache=True)
+def lab_sense_into(ws, ix, fx, qpos, qvel, ctrl, xpos, xmat, site_xpos):
+    """The facility's sensing (FacilityPlant.sense without faults, tool or client): the LWR
+    (facility.plants.lwr_io.LwrIO.read), the KUKA's encoders and flange (KukaRig.read; its base
+    is the lab's origin, reset checks), the LWR base's pose in inertial axes (pose_chain_into),
+    and the joints into the integrator's Pinocchio q for the next centroidal map."""
+    n = 7
+    q, qd = _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n)
+    th, thd = _v(ws, ix, B_TH, n), _v(ws, ix, B_THD, n)
+    ts, tsd = _v(ws, ix, B_TS, n), _v(ws, ix, B_TSD, n)
+    qq, qv = ix[I_QQ], ix[I_QV]
+    for i in range(n):
+        q[i] = qpos[ix[qq + i]]
+        qd[i] = qvel[ix[qv + i]]
+    if ix[I_FLEX]:
+        K = _v(ws, ix, B_K, n)
+        tq, tv = ix[I_TQ], ix[I_TV]
+        for i in range(n):
+            th[i] = qpos[ix[tq + i]]
+            thd[i] = qvel[ix[tv + i]]
+            ts[i] = (th[i] - q[i]) * K[i]  # tau_s = K_m (theta - q), eq. 18
+            tsd[i] = (thd[i] - qd[i]) * K[i]
+    else:
+        a = ix[I_ACT]
+        for i in range(n):
+            th[i] = q[i]
+            thd[i] = qd[i]
+            ts[i] = ctrl[ix[a + i]]
+    kq, kqd = _v(ws, ix, F_KQ, 6), _v(ws, ix, F_KQD, 6)
+    oq, ov = fx[X_KQ], fx[X_KV]
+    for i in range(6):
+        kq[i] = qpos[fx[oq + i]]
+        kqd[i] = qvel[fx[ov + i]]
+    fl = _v(ws, ix, F_FLANGE, 3)
+    fs = fx[X_FSITE]
+    for i in range(3):
+        fl[i] = site_xpos[fs, i]
+    lb = fx[X_LBODY]
+    pose_chain_into(_m(ws, ix, F_RIL, 3, 3), _v(ws, ix, F_PIL, 3), xpos[lb], xmat[lb], _m(ws, ix, F_RMI, 3, 3),
+                    _v(ws, ix, F_PMI, 3), _v(ws, ix, F_LABPOS, 3), _m(ws, ix, F_LABROT, 3, 3))
+    iq = _v(ws, ix, F_IQPIN, 7 + n)
+    for i in range(n):
+        iq[7 + i] = q[i]
+
+
+@njit(cache=True)
+def base_into(ws, ix, A, com0, advance, rotvec):
+    """The virtual base at this sample (VirtualBaseIntegrator.step, momentum form, F_e = 0) when
+    ``advance`` (sample 0 is the readable integrator's), then Pinocchio's (q, v) of the state.
+
+    ``A``: Pinocchio's centroidal map at this sample's joints (6 x 13), ``com0`` its system COM
+    in the base frame; ``rotvec``: MuJoCo's mju_rotVecQuat (the readable ``_finish``)."""
+    n = 7
+    pos, quat = _v(ws, ix, B_BPOS, 3), _v(ws, ix, B_BQUAT, 4)
+    lin, ang = _v(ws, ix, B_BLIN, 3), _v(ws, ix, B_BANG, 3)
+    q, qd = _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n)
+    if advance:
+        quat_prev, vb, vb_prev = _v(ws, ix, F_QUATP, 4), _v(ws, ix, F_VB, 6), _v(ws, ix, F_VBP, 6)
+        com_b, sc = _v(ws, ix, F_COMB, 3), _v(ws, ix, F_SCAL, 6)
+        for i in range(4):
+            quat_prev[i] = quat[i]
+        for i in range(6):
+            vb_prev[i] = vb[i]
+        for i in range(3):
+            com_b[i] = com0[i]
+        momentum_form_advance(A, qd, _v(ws, ix, F_H, 6), sc[S_HASH] != 0.0, quat_prev, vb_prev, com_b,
+                              _v(ws, ix, F_COMI, 3), sc[S_DT], sc[S_MASS], quat, vb, pos, lin, ang)
+        rotvec(lin.ctypes.data, vb[:3].ctypes.data, quat.ctypes.data)
+        rotvec(ang.ctypes.data, vb[3:].ctypes.data, quat.ctypes.data)
+    load_servicer_state(pos, quat, lin, ang, q, qd, _v(ws, ix, B_QPIN, 7 + n), _v(ws, ix, B_VPIN, 6 + n),
+                        _m(ws, ix, B_BROT, 3, 3))
+
+
+@njit(cache=True)
+def _advance(ws, ix, fx, k):
+    """KukaCommandInterface._advance: deliver what is due by cycle k (no lost packets)."""
+    qt = fx[X_QT]
+    cap = fx[X_CAP]
+    q_all = _v(ws, ix, F_CQ, 6 * cap)
+    prev, last = _v(ws, ix, F_CPREV, 6), _v(ws, ix, F_CLAST, 6)
+    delta, ramp = _v(ws, ix, F_CDELTA, 6), _v(ws, ix, F_CRAMP, 6)
+    inv = _v(ws, ix, F_SCAL, 6)[S_INVRAMP]
+    while fx[X_COUNT] and fx[qt + fx[X_HEAD]] <= k:
+        h = fx[X_HEAD]
+        for i in range(6):
+            prev[i] = last[i]
+            last[i] = q_all[6 * h + i]
+        fx[X_TLAST] = fx[qt + h]
+        fx[X_HASLAST] = 1
+        fx[X_HEAD] = (h + 1) % cap
+        fx[X_COUNT] -= 1
+        for i in range(6):
+            delta[i] = last[i] - prev[i]
+            ramp[i] = delta[i] * inv
+
+
+@njit(cache=True)
+def _push(ws, ix, fx, k, q_cmd):
+    """KukaCommandInterface.push at a send cycle k (no extra delay, not lost)."""
+    _advance(ws, ix, fx, k)
+    cap = fx[X_CAP]
+    slot = (fx[X_HEAD] + fx[X_COUNT]) % cap
+    fx[X_COUNT] += 1
+    fx[fx[X_QT] + slot] = k + fx[X_DELAYC]
+    q_all = _v(ws, ix, F_CQ, 6 * cap)
+    for i in range(6):
+        q_all[6 * slot + i] = q_cmd[i]
+
+
+@njit(cache=True)
+def _current(ws, ix, fx, k):
+    """KukaCommandInterface.current: the servo's command (F_COUT, F_CVEL) at cycle k."""
+    _advance(ws, ix, fx, k)
+    out, vel = _v(ws, ix, F_COUT, 6), _v(ws, ix, F_CVEL, 6)
+    last = _v(ws, ix, F_CLAST, 6)
+    if not fx[X_INTERP] or not fx[X_HASLAST]:
+        for i in range(6):
+            out[i] = last[i]
+            vel[i] = 0.0
+        return
+    period = fx[X_PERIOD]
+    s = k - fx[X_TLAST] + 1
+    if s < period:
+        r = s / period
+        prev, delta = _v(ws, ix, F_CPREV, 6), _v(ws, ix, F_CDELTA, 6)
+        for i in range(6):
+            out[i] = delta[i] * r
+            out[i] += prev[i]
+    else:
+        for i in range(6):
+            out[i] = last[i]
+    ramp = _v(ws, ix, F_CRAMP, 6)
+    for i in range(6):
+        vel[i] = ramp[i] if s <= period else 0.0
+
+
+@njit(cache=True)
+def lab_actuate_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive, qM, qfrc_applied, xpos, xmat,
+                          site_xpos, g, row, warn, warn_mask, t_s, k, step_fn, forward_fn, mat2quat, m_addr, d_addr):
+    """After the law: actuate (FacilityPlant.actuate), command (KukaRig.command without faults),
+    the row (the loop's _fill_row with FacilityPlant.record_extra), the supervisor's check;
+    if the row passes and no stage refused (fx[X_REFUSED]), the friction, mj_step and the next
+    sensing. ``g``: the gravity torques of this cycle (unused without gravity compensation).
+
+    Returns the supervisor's code (-1: passed; stepped unless refused).
+    """
+    n = 7
+    tau, taud = _v(ws, ix, B_TAU, n), _v(ws, ix, F_TAUD, n)
+    for i in range(n):
+        taud[i] = tau[i]
+    if fx[X_GRAV]:
+        for i in range(n):
+            taud[i] += g[i]
+    lim = _v(ws, ix, B_LIM, n)
+    a = ix[I_ACT]
+    if ix[I_FLEX]:
+        kt_dt = _v(ws, ix, B_KTDT, 2)
+        tau_m = _v(ws, ix, B_TAUM, n)
+        torque_loop_into(taud, _v(ws, ix, B_TS, n), _v(ws, ix, B_TSD, n), kt_dt[0], kt_dt[1], lim, tau_m)
+        for i in range(n):
+            ctrl[ix[a + i]] = tau_m[i]
+    else:
+        for i in range(n):
+            x = taud[i]  # np.clip's result, NaN passing through
+            if x < -lim[i]:
+                x = -lim[i]
+            if x > lim[i]:
+                x = lim[i]
+            ctrl[ix[a + i]] = x
+    kq, kqd, kqc = _v(ws, ix, F_KQ, 6), _v(ws, ix, F_KQD, 6), _v(ws, ix, F_KQC, 6)
+    if not fx[X_REFUSED]:  # the readable command raised before its servo: nothing of it ran
+        if fx[X_PENDING]:
+            _push(ws, ix, fx, k, _v(ws, ix, F_PEND, 6))
+            fx[X_PENDING] = 0
+        _current(ws, ix, fx, k)
+        out, vel = _v(ws, ix, F_COUT, 6), _v(ws, ix, F_CVEL, 6)
+        bias, ktau = _v(ws, ix, F_SBIAS, 6), _v(ws, ix, F_STAU, 6)
+        ov, oa = fx[X_KV], fx[X_KACT]
+        for i in range(6):
+            kqc[i] = out[i]
+            bias[i] = qfrc_bias[fx[ov + i]]
+        servo_into(out, vel, kq, kqd, bias, _v(ws, ix, F_SKP, 6), _v(ws, ix, F_SKD, 6), _v(ws, ix, F_SKI, 6),
+                   _v(ws, ix, F_SINT, 6), _v(ws, ix, F_SCAL, 6)[S_KDT], _v(ws, ix, F_SLIM, 6), ktau)
+        for i in range(6):
+            ctrl[fx[oa + i]] = ktau[i]
+    record_row_into(row, t_s, _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n), tau, _v(ws, ix, B_BPOS, 3),
+                    _v(ws, ix, B_BQUAT, 4), _v(ws, ix, B_BLIN, 3), _v(ws, ix, B_BANG, 3), _v(ws, ix, B_EEP, 3),
+                    _m(ws, ix, B_EER, 3, 3), _v(ws, ix, B_RPOS, 3), _m(ws, ix, B_RROT, 3, 3), _v(ws, ix, B_ERR, 6))
+    if ix[I_FLEX]:
+        th, ts = _v(ws, ix, B_TH, n), _v(ws, ix, B_TS, n)
+        for i in range(n):
+            row[55 + i] = th[i]
+            row[62 + i] = ts[i]
+    c = fx[X_C0]  # FacilityPlant.record_extra
+    labpos, fl = _v(ws, ix, F_LABPOS, 3), _v(ws, ix, F_FLANGE, 3)
+    for i in range(6):
+        row[c + i] = kq[i]
+        row[c + 6 + i] = kqc[i]
+        row[c + 19 + i] = kqd[i]
+    for i in range(3):
+        row[c + 12 + i] = labpos[i]
+        row[c + 25 + i] = fl[i]
+    mat2quat(row[c + 15:c + 19].ctypes.data, _v(ws, ix, F_LABROT, 9).ctypes.data)  # MuJoCo's mju_mat2Quat
+    for i in range(n):
+        row[c + 28 + i] = taud[i]
+    ncol, ng = ix[I_NCOL], ix[I_NG]
+    og = ix[I_GROUPS]
+    groups = ix[og:og + 4 * ng].reshape((ng, 4))
+    code = check_row(row, _v(ws, ix, B_LO, ncol), _v(ws, ix, B_HI, ncol), groups, _v(ws, ix, B_GLIM, ng),
+                     _v(ws, ix, B_GGAIN, ng), warn, warn_mask, _v(ws, ix, B_INFO, 4))
+    if code >= 0 or fx[X_REFUSED]:
+        return code
+    if fx[X_FRIC]:  # facility.friction.StribeckFriction.apply (rotor dofs: no mass-matrix solve)
+        nf = fx[X_NF]
+        madr = fx[fx[X_FMADR]:fx[X_FMADR] + nf]
+        if qM[madr[0]] <= 0.0:
+            forward_fn(m_addr, d_addr)  # fresh data: no mass matrix computed yet
+        _friction_into(qvel, ctrl, qfrc_passive, qfrc_bias, qM, madr, fx[X_FDIAG] != 0,
+                       fx[fx[X_FDOF]:fx[X_FDOF] + nf], fx[fx[X_FACT]:fx[X_FACT] + nf], _v(ws, ix, F_FGEAR, nf),
+                       _v(ws, ix, F_FMINV, nf), _v(ws, ix, F_FC, nf), _v(ws, ix, F_FS, nf), _v(ws, ix, F_FVS, nf),
+                       _v(ws, ix, F_SCAL, 6)[S_FDT], qfrc_applied)
+    step_fn(m_addr, d_addr)
+    last = _v(ws, ix, B_LAST, n)
+    for i in range(n):
+        last[i] = tau[i]
+    lab_sense_into(ws, ix, fx, qpos, qvel, ctrl, xpos, xmat, site_xpos)
+    return code
