@@ -29,6 +29,7 @@ from controllers.free_floating import ServicerState
 from facility.compiled import facility_kernels as FK
 from facility.compiled import kernels as K
 from facility.compiled.layout import Workspace, facility_sizes, pack_trajectory
+from facility.compiled.mjc import address
 from facility.compiled.reference import ReferenceCycle, _CONTROLLER_STAGES, _PLANT_STAGES, _replaced
 from facility.errors import SafetyStop
 
@@ -96,8 +97,7 @@ class FacilityCycle:
 
     def __init__(self, plant, controller, trajectory, supervisor) -> None:
         from controllers.feedback_linearization import FeedbackLinearizationController
-        from facility.compiled.mjc import (mj_forward_fn, mj_step_fn, mju_mat2quat_fn, mju_quat2mat_fn,
-                                           mju_rotvecquat_fn)
+        from facility.compiled.mjc import mj_forward_fn, mj_step_fn, mju_mat2quat_fn, mju_rotvecquat_fn
 
         self.plant, self.controller, self.trajectory, self.supervisor = plant, controller, trajectory, supervisor
         self.fm = controller.model
@@ -109,8 +109,8 @@ class FacilityCycle:
         self.fx = np.zeros(FK.X_TABLES + 3 * 6 + 3 * max(self._nf, 1) + plant.kuka.cmd._cap, dtype=np.int64)
         self.q_pin, self.v_pin = self.w.block(K.B_QPIN), self.w.block(K.B_VPIN)
         self.M_pin, self.nle = self.fm.data.M, self.fm.data.nle
-        self.step_fn, self.forward_fn = mj_step_fn(), mj_forward_fn()
-        self.mat2quat, self.rotvec, self.quat2mat = mju_mat2quat_fn(), mju_rotvecquat_fn(), mju_quat2mat_fn()
+        self._fns = {FK.X_STEP: mj_step_fn(), FK.X_FORWARD: mj_forward_fn(), FK.X_MAT2QUAT: mju_mat2quat_fn(),
+                     FK.X_ROTVEC: mju_rotvecquat_fn()}
         self.traj = pack_trajectory(trajectory)
         self.refused: SafetyStop | None = None
         self._k = 0
@@ -175,6 +175,9 @@ class FacilityCycle:
         fx[o:o + cmd._cap] = cmd._queue_t
         fx[FK.X_PENDING] = fx[FK.X_REFUSED] = 0
         fx[FK.X_C0] = 55 + (14 if lwr.flexible else 0)
+        for slot, fn in self._fns.items():
+            fx[slot] = address(fn)
+        fx[FK.X_MADDR], fx[FK.X_DADDR] = plant.model._address, plant.data._address
         if any(cmd._queue_lost):
             raise RuntimeError("the compiled command interface has no lost packets (faults keep the readable stages)")
         # --- the facility's floats
@@ -267,8 +270,6 @@ class FacilityCycle:
         xpos, xmat, site_xpos = d.xpos, d.xmat, d.site_xpos
         sv = self.supervisor
         warn, warn_mask = sv.warn, sv.warn_mask
-        step_fn, forward_fn, mat2quat, rotvec = self.step_fn, self.forward_fn, self.mat2quat, self.rotvec
-        m_addr, d_addr = plant.model._address, d._address
         traj = self.traj
         im, idata, iq = plant.integrator.model, plant.integrator.data, blk(FK.F_IQPIN)
         centroidal = pin.computeCentroidalMap
@@ -294,7 +295,7 @@ class FacilityCycle:
                 marks[0] = perf()
             if k == 0:
                 cyc._sample0()
-            base(ws, ix, A, com0, k > 0, rotvec)
+            base(ws, ix, fx, A, com0, k > 0)
             if marks is not None:
                 marks[1] = perf()
             all_terms(pm, pd, q_pin, v_pin)
@@ -324,7 +325,7 @@ class FacilityCycle:
             if marks is not None:
                 marks[4] = perf()
             code = finish(ws, ix, fx, qpos, qvel, ctrl, bias, passive, qM, applied, xpos, xmat, site_xpos, g, row,
-                          warn, warn_mask, t_s, k, step_fn, forward_fn, mat2quat, m_addr, d_addr)
+                          warn, warn_mask, t_s, k)
             cyc._k = k + 1
             return code
 

@@ -33,6 +33,7 @@ from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B
 from facility.compiled.kernels import B_GGAIN, B_GLIM, B_HI, B_INFO, B_LAST, B_LIM, B_LO, B_Q, B_QD, B_QPIN
 from facility.compiled.kernels import B_RPOS, B_RROT, B_TAU, B_TAUM, B_TH, B_THD, B_TS, B_TSD, B_VPIN
 from facility.compiled.kernels import I_ACT, I_FLEX, I_GROUPS, I_NCOL, I_NG, I_QQ, I_QV, I_TQ, I_TV, _m, _v
+from facility.compiled.mjc import call_2, call_3
 from facility.friction import _friction_into
 from facility.kernels import momentum_form_advance, pose_chain_into, record_row_into, servo_into, torque_loop_into
 from facility.safety.supervisor import check_row
@@ -53,7 +54,9 @@ S_DT, S_MASS, S_HASH, S_KDT, S_INVRAMP, S_FDT = range(6)
 # fx slots: address tables (offsets into fx), ids, flags, the command interface's integer state
 (X_KQ, X_KV, X_KACT, X_LBODY, X_FSITE, X_GRAV, X_FRIC, X_FDIAG, X_NF, X_FDOF, X_FACT, X_FMADR,
  X_PERIOD, X_DELAYC, X_INTERP, X_CAP, X_HEAD, X_COUNT, X_TLAST, X_HASLAST, X_PENDING, X_REFUSED, X_QT,
- X_C0) = range(24)
+ X_C0, X_STEP, X_FORWARD, X_MAT2QUAT, X_ROTVEC, X_MADDR, X_DADDR) = range(30)
+# X_STEP..X_ROTVEC: the C addresses of mj_step, mj_forward, mju_mat2Quat, mju_rotVecQuat
+# (facility.compiled.mjc.address; called through mjc.call_2 / call_3), X_MADDR/X_DADDR: mjModel*, mjData*
 X_TABLES = 32  # where the address tables and the queue's delivery cycles start
 
 
@@ -103,12 +106,12 @@ def lab_sense_into(ws, ix, fx, qpos, qvel, ctrl, xpos, xmat, site_xpos):
 
 
 @njit(cache=True)
-def base_into(ws, ix, A, com0, advance, rotvec):
+def base_into(ws, ix, fx, A, com0, advance):
     """The virtual base at this sample (VirtualBaseIntegrator.step, momentum form, F_e = 0) when
     ``advance`` (sample 0 is the readable integrator's), then Pinocchio's (q, v) of the state.
 
     ``A``: Pinocchio's centroidal map at this sample's joints (6 x 13), ``com0`` its system COM
-    in the base frame; ``rotvec``: MuJoCo's mju_rotVecQuat (the readable ``_finish``)."""
+    in the base frame; the twist into inertial axes by MuJoCo's mju_rotVecQuat (the readable ``_finish``)."""
     n = 7
     pos, quat = _v(ws, ix, B_BPOS, 3), _v(ws, ix, B_BQUAT, 4)
     lin, ang = _v(ws, ix, B_BLIN, 3), _v(ws, ix, B_BANG, 3)
@@ -124,8 +127,8 @@ def base_into(ws, ix, A, com0, advance, rotvec):
             com_b[i] = com0[i]
         momentum_form_advance(A, qd, _v(ws, ix, F_H, 6), sc[S_HASH] != 0.0, quat_prev, vb_prev, com_b,
                               _v(ws, ix, F_COMI, 3), sc[S_DT], sc[S_MASS], quat, vb, pos, lin, ang)
-        rotvec(lin.ctypes.data, vb[:3].ctypes.data, quat.ctypes.data)
-        rotvec(ang.ctypes.data, vb[3:].ctypes.data, quat.ctypes.data)
+        call_3(fx[X_ROTVEC], lin.ctypes.data, vb[:3].ctypes.data, quat.ctypes.data)
+        call_3(fx[X_ROTVEC], ang.ctypes.data, vb[3:].ctypes.data, quat.ctypes.data)
     load_servicer_state(pos, quat, lin, ang, q, qd, _v(ws, ix, B_QPIN, 7 + n), _v(ws, ix, B_VPIN, 6 + n),
                         _m(ws, ix, B_BROT, 3, 3))
 
@@ -195,7 +198,7 @@ def _current(ws, ix, fx, k):
 
 @njit(cache=True)
 def lab_actuate_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive, qM, qfrc_applied, xpos, xmat,
-                          site_xpos, g, row, warn, warn_mask, t_s, k, step_fn, forward_fn, mat2quat, m_addr, d_addr):
+                          site_xpos, g, row, warn, warn_mask, t_s, k):
     """After the law: actuate (FacilityPlant.actuate), command (KukaRig.command without faults),
     the row (the loop's _fill_row with FacilityPlant.record_extra), the supervisor's check;
     if the row passes and no stage refused (fx[X_REFUSED]), the friction, mj_step and the next
@@ -259,7 +262,7 @@ def lab_actuate_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive,
     for i in range(3):
         row[c + 12 + i] = labpos[i]
         row[c + 25 + i] = fl[i]
-    mat2quat(row[c + 15:c + 19].ctypes.data, _v(ws, ix, F_LABROT, 9).ctypes.data)  # MuJoCo's mju_mat2Quat
+    call_2(fx[X_MAT2QUAT], row[c + 15:c + 19].ctypes.data, _v(ws, ix, F_LABROT, 9).ctypes.data)  # mju_mat2Quat
     for i in range(n):
         row[c + 28 + i] = taud[i]
     ncol, ng = ix[I_NCOL], ix[I_NG]
@@ -273,12 +276,12 @@ def lab_actuate_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive,
         nf = fx[X_NF]
         madr = fx[fx[X_FMADR]:fx[X_FMADR] + nf]
         if qM[madr[0]] <= 0.0:
-            forward_fn(m_addr, d_addr)  # fresh data: no mass matrix computed yet
+            call_2(fx[X_FORWARD], fx[X_MADDR], fx[X_DADDR])  # fresh data: no mass matrix computed yet
         _friction_into(qvel, ctrl, qfrc_passive, qfrc_bias, qM, madr, fx[X_FDIAG] != 0,
                        fx[fx[X_FDOF]:fx[X_FDOF] + nf], fx[fx[X_FACT]:fx[X_FACT] + nf], _v(ws, ix, F_FGEAR, nf),
                        _v(ws, ix, F_FMINV, nf), _v(ws, ix, F_FC, nf), _v(ws, ix, F_FS, nf), _v(ws, ix, F_FVS, nf),
                        _v(ws, ix, F_SCAL, 6)[S_FDT], qfrc_applied)
-    step_fn(m_addr, d_addr)
+    call_2(fx[X_STEP], fx[X_MADDR], fx[X_DADDR])  # mj_step
     last = _v(ws, ix, B_LAST, n)
     for i in range(n):
         last[i] = tau[i]

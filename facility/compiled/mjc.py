@@ -20,8 +20,12 @@ import os
 from functools import lru_cache
 
 import mujoco
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
-__all__ = ["libmujoco", "mj_step_fn", "mj_forward_fn", "mju_quat2mat_fn", "mju_mat2quat_fn", "mju_rotvecquat_fn"]
+__all__ = ["libmujoco", "mj_step_fn", "mj_forward_fn", "mju_quat2mat_fn", "mju_mat2quat_fn", "mju_rotvecquat_fn",
+           "address", "call_2", "call_3"]
 
 
 @lru_cache(maxsize=1)
@@ -78,3 +82,43 @@ def mju_rotvecquat_fn():
     f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
     f.restype = None
     return f
+
+
+def address(fn) -> int:
+    """The C address of a ctypes function above, for ``call_2`` / ``call_3`` (an int a kernel
+    takes in its integer table: passing the ctypes object itself costs a dispatcher ~5 us to
+    hundreds of us per call to type it, measured in a facility run)."""
+    return int(ctypes.cast(fn, ctypes.c_void_p).value)
+
+
+@intrinsic
+def call_2(typingctx, fn, a, b):
+    """``void fn(void*, void*)`` at address ``fn`` (an integer) on addresses ``a``, ``b``:
+    MuJoCo's functions called from nopython code without a ctypes argument."""
+    if not all(isinstance(x, types.Integer) for x in (fn, a, b)):
+        return None
+    sig = types.void(fn, a, b)
+
+    def codegen(context, builder, signature, args):
+        vp = ir.IntType(8).as_pointer()
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [vp, vp]).as_pointer())
+        builder.call(f, [builder.inttoptr(args[1], vp), builder.inttoptr(args[2], vp)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def call_3(typingctx, fn, a, b, c):
+    """``void fn(void*, void*, void*)`` at address ``fn`` on addresses ``a``, ``b``, ``c``."""
+    if not all(isinstance(x, types.Integer) for x in (fn, a, b, c)):
+        return None
+    sig = types.void(fn, a, b, c)
+
+    def codegen(context, builder, signature, args):
+        vp = ir.IntType(8).as_pointer()
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [vp, vp, vp]).as_pointer())
+        builder.call(f, [builder.inttoptr(args[1], vp), builder.inttoptr(args[2], vp), builder.inttoptr(args[3], vp)])
+        return context.get_dummy_value()
+
+    return sig, codegen

@@ -165,8 +165,7 @@ def warm_up_facility() -> None:
     from facility.compiled import facility_kernels as FK
     from facility.compiled import kernels as K
     from facility.compiled.layout import Workspace, facility_sizes
-    from facility.compiled.mjc import (mj_forward_fn, mj_step_fn, mju_mat2quat_fn, mju_quat2mat_fn,
-                                       mju_rotvecquat_fn)
+    from facility.compiled.mjc import address, mju_mat2quat_fn, mju_rotvecquat_fn
 
     ncol = 105  # 55 + 14 of flexible joints + the facility's 35 + cycle_us
     w = Workspace(7, ncol, np.zeros((0, 4), dtype=np.int64), facility_sizes(1, 7))
@@ -181,13 +180,13 @@ def warm_up_facility() -> None:
                     (FK.X_FMADR, 50), (FK.X_QT, 57)):
         fx[slot] = o
     fx[FK.X_CAP], fx[FK.X_PERIOD], fx[FK.X_C0], fx[FK.X_NF] = 1, 1, 55, 7
+    fx[FK.X_ROTVEC], fx[FK.X_MAT2QUAT] = address(mju_rotvecquat_fn()), address(mju_mat2quat_fn())  # both run here
     qpos, qvel, ctrl, nv = np.zeros(40), np.zeros(40), np.zeros(20), 40
     xpos, xmat, site = np.zeros((4, 3)), np.tile(np.eye(3).ravel(), (4, 1)), np.zeros((4, 3))
-    rotvec, q2m, m2q = mju_rotvecquat_fn(), mju_quat2mat_fn(), mju_mat2quat_fn()
     FK.lab_sense_into(w.ws, w.ix, fx, qpos, qvel, ctrl, xpos, xmat, site)
     A = np.zeros((6, 13))
     A[:, :6] = np.eye(6)
-    FK.base_into(w.ws, w.ix, A, np.zeros(3), True, rotvec)
+    FK.base_into(w.ws, w.ix, fx, A, np.zeros(3), True)
     J = np.zeros((6, 13))
     J[:, 6:12] = np.eye(6)
     traj = np.array([0.0, 1.0, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1])
@@ -195,7 +194,6 @@ def warm_up_facility() -> None:
     warn = np.zeros(8, dtype=np.int32)[::2]
     code = FK.lab_actuate_step_into(w.ws, w.ix, fx, qpos, qvel, ctrl, np.zeros(nv), np.zeros(nv), np.ones(nv),
                                     np.zeros(nv), xpos, xmat, site, np.zeros(7), np.zeros(ncol), warn,
-                                    np.ones(4, dtype=np.bool_), 0.0, 0, mj_step_fn(), mj_forward_fn(), m2q, 0, 0)
-    del q2m
+                                    np.ones(4, dtype=np.bool_), 0.0, 0)
     if code != 0:
         raise RuntimeError(f"facility compiled cycle warm-up: expected the dummy row to fail its first bound, got {code}")
