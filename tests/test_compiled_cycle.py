@@ -113,9 +113,9 @@ def test_a_safety_stop_on_the_compiled_cycle_is_the_readable_one(tmp_path):
 
 
 def test_runs_without_a_compiled_form_fall_back_and_say_why(tmp_path):
-    scn = load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml", {"duration_s": 0.01})
+    scn = load_scenario(SCENARIO_DIR / "hil_jt_sensor_faults.yaml", {"duration_s": 0.01})  # the facility's: test_compiled_facility.py
     s = run_scenario(scn, None, handle_sigint=False)
-    assert s["cycle"]["path"] == "readable" and "facility plant" in s["cycle"]["why_readable"]
+    assert s["cycle"]["path"] == "readable" and "faults" in s["cycle"]["why_readable"]
     with pytest.raises(ModelError, match="no compiled cycle for this run"):
         run_scenario(scn, None, handle_sigint=False, cycle="compiled")
     scn = load_scenario(SCENARIO_DIR / "paper_sim_jt.yaml", {"duration_s": 0.01})

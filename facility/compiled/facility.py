@@ -273,6 +273,7 @@ class FacilityCycle:
         traj = self.traj
         im, idata, iq = plant.integrator.model, plant.integrator.data, blk(FK.F_IQPIN)
         centroidal = pin.computeCentroidalMap
+        com0 = idata.com[0]  # a view of Pinocchio's data.com[0], which computeCentroidalMap rewrites in place
         gravity = plant.gravity
         R_lab_base = d.xmat[plant._lwr_base_id].reshape(3, 3)  # a view: MjData's buffers stay put
         no_gravity = np.zeros(n)
@@ -289,7 +290,6 @@ class FacilityCycle:
         def step(t_s, row):
             k = cyc._k
             A = centroidal(im, idata, iq)
-            com0 = idata.com[0]
             g = gravity(q, R_lab_base) if gravity is not None else no_gravity
             if marks is not None:
                 marks[0] = perf()

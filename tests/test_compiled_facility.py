@@ -1,0 +1,150 @@
+"""The facility plant's compiled cycle (facility/compiled/facility.py, issue 15) against the readable stages.
+
+* Every free-motion facility scenario without faults gives the readable stages' trace,
+  bit for bit (every column but cycle_us, the wall time): paper_hil_jt, paper_hil_fl and
+  variants that take the other branches (rigid joints, a tumbling start with momentum,
+  a command delay, no interpolation, no gravity compensation).
+* A safety stop (a row rule, and the KUKA's own SafetyStop from the IK path) with its
+  controlled stop is the readable one.
+* Runs with a stage that has no compiled form fall back to the readable stages and say why.
+* The Pinocchio results the cycle holds as views (data.com[0], the gravity Motion) are
+  rewritten in place, so the views are the current values.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from helpers import SCENARIO_DIR
+
+import facility.compiled.warmup as warmup
+from facility.errors import ModelError
+from facility.run import run_scenario
+from facility.scenario import load_scenario
+
+
+def _trace(name: str, cycle: str, tmp_path, **update):
+    scn = load_scenario(SCENARIO_DIR / f"{name}.yaml", update)
+    out = tmp_path / cycle
+    summary = run_scenario(scn, out, handle_sigint=False, cycle=cycle)
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(out / "trace.parquet")
+    return summary, {c: t.column(c).to_numpy() for c in t.column_names}
+
+
+def _assert_same(a: dict, b: dict) -> None:
+    assert list(a) == list(b)
+    assert len(a["t_s"]) == len(b["t_s"])
+    differ = [c for c in a if c != "cycle_us" and not np.array_equal(a[c], b[c], equal_nan=True)]
+    assert not differ, f"columns differing between the readable and the compiled cycle: {differ}"
+
+
+def _both(name, tmp_path, **update):
+    s_r, a = _trace(name, "readable", tmp_path, **update)
+    s_c, b = _trace(name, "compiled", tmp_path, **update)
+    assert s_r["cycle"] == {"path": "readable", "why_readable": "asked for the readable stages"}
+    assert s_c["cycle"] == {"path": "compiled"}
+    return s_r, a, s_c, b
+
+
+# The move starts at t = 1 s: 2.5 s covers the rest phase and 1.5 s of motion.
+@pytest.mark.parametrize("name", ["paper_hil_jt", "paper_hil_fl"])
+def test_paper_facility_runs_give_the_readable_trace_bit_for_bit(name, tmp_path):
+    s_r, a, s_c, b = _both(name, tmp_path, duration_s=2.5)
+    assert s_r["status"] == s_c["status"] == "ok"
+    assert max(np.ptp(a[f"ee_pos_{x}"]) for x in "xyz") > 1e-3  # the arm moved (the move starts at 1 s)
+    assert np.ptp(a["kuka_q_cmd_1"]) > 0.0  # the KUKA followed
+    assert np.ptp(a["base_pos_x"]) > 0.0 and np.any(a["tau_joint_cmd_2"] != a["tau_cmd_2"])  # base floats, gravity comp.
+    _assert_same(a, b)
+
+
+@pytest.mark.parametrize("update", [
+    {"arm.joints": "rigid", "arm.friction.model": "mujoco_frictionloss"},  # saturation instead of the torque loop
+    {"facility.initial_momentum": [0.01, 0.0, 0.02, 0.0, 0.01, 0.005], "facility.kuka_delay_periods": 1},  # h != 0
+    {"facility.kuka_interpolate": False, "facility.kuka_period_cycles": 3},
+], ids=["rigid", "momentum_delay", "hold_period3"])
+def test_facility_variants_give_the_readable_trace_bit_for_bit(update, tmp_path):
+    s_r, a, s_c, b = _both("paper_hil_jt", tmp_path, duration_s=1.5, **update)
+    assert s_r["status"] == s_c["status"] == "ok"
+    _assert_same(a, b)
+
+
+def test_a_row_rule_stop_on_the_compiled_facility_is_the_readable_one(tmp_path):
+    # Without gravity compensation the arm falls: a joint-speed rule stops it, and the controlled stop
+    # (the readable stages, from the compiled cycle's state) ramps the torque down over 100 rows.
+    s_r, a, s_c, b = _both("paper_hil_fl", tmp_path, duration_s=1.0, **{"facility.gravity_compensation": False})
+    assert s_r["status"] == s_c["status"] == "safety_stop"
+    assert s_r["safety_stop"] == s_c["safety_stop"]
+    assert s_c["safety_stop"]["controlled_stop_rows"] > 0
+    _assert_same(a, b)
+
+
+def test_a_kuka_ik_stop_on_the_compiled_facility_is_the_readable_one(monkeypatch, tmp_path):
+    # The KUKA's commanded-speed check (KukaRig.solve_command, a Python call on both cycles) at a
+    # limit of 0.05 deg/s, with a slowly turning start: the first send cycle refuses the command.
+    import facility.kuka_ik.ik as ik
+
+    monkeypatch.setattr(ik, "KUKA_SPEED_LIMITS_DEG_S", (0.05,) * 6)
+    upd = {"duration_s": 1.0, "facility.feasibility_check": False, "facility.initial_momentum": [0, 0, 0, 0, 0, 0.5]}
+    s_r, a, s_c, b = _both("paper_hil_jt", tmp_path, **upd)
+    assert s_r["status"] == s_c["status"] == "safety_stop"
+    assert s_c["safety_stop"]["rule"] == "kuka_joint_velocity_command"
+    assert s_r["safety_stop"] == s_c["safety_stop"] and s_c["safety_stop"]["controlled_stop_rows"] > 0
+    _assert_same(a, b)
+
+
+@pytest.mark.parametrize("name, update, why", [
+    ("hil_jt_sensor_faults", {}, "faults"),
+    ("contact_push_hil", {}, "a client"),
+    ("paper_hil_jt", {"facility.base_integrator": "acceleration"}, "acceleration form"),
+    ("paper_hil_jt", {"arm.joints": "rigid"}, "Stribeck friction on rigid joints"),
+])
+def test_facility_runs_without_a_compiled_form_fall_back_and_say_why(name, update, why):
+    warmup.ensure_warm("facility")
+    scn = load_scenario(SCENARIO_DIR / f"{name}.yaml", {"duration_s": 0.01, **update})
+    s = run_scenario(scn, None, handle_sigint=False)
+    assert s["cycle"]["path"] == "readable" and why in s["cycle"]["why_readable"]
+    with pytest.raises(ModelError, match="no compiled cycle for this run"):
+        run_scenario(scn, None, handle_sigint=False, cycle="compiled")
+
+
+def test_a_patched_facility_stage_keeps_the_run_readable(monkeypatch):
+    from facility.kuka_ik.rig import KukaRig
+
+    warmup.ensure_warm("facility")
+    original = KukaRig.solve_command
+    monkeypatch.setattr(KukaRig, "solve_command", lambda *a: original(*a))
+    s = run_scenario(load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml", {"duration_s": 0.01}), None,
+                     handle_sigint=False)
+    assert s["cycle"]["path"] == "readable" and "solve_command is not its own" in s["cycle"]["why_readable"]
+
+
+def test_a_live_viewer_keeps_the_facility_readable():
+    from facility.compiled.select import compiled_cycle
+
+    assert compiled_cycle("auto", None, None, None, None, viewer_mode="spawn")[0] is None
+
+
+def test_pinocchio_rewrites_the_views_the_facility_cycle_holds():
+    from facility.build import build
+
+    plant = build(load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml")).plant
+    im, idata = plant.integrator.model, plant.integrator.data
+    q = pin.neutral(im)
+    pin.computeCentroidalMap(im, idata, q)
+    com0 = idata.com[0]
+    before = com0.copy()
+    q[7:] = np.linspace(0.2, 0.8, 7)
+    pin.computeCentroidalMap(im, idata, q)
+    assert np.all(com0 != before)  # the view moved with the joints, to the COM at the new joints:
+    assert np.allclose(com0, pin.centerOfMass(im, im.createData(), q), rtol=0.0, atol=1e-15)
+    # GravityCompensation sets the model's own gravity Motion in place: compare a fresh model per attitude
+    gc = plant.gravity
+    qa = np.linspace(-0.5, 0.5, 7)
+    for ang in (0.0, 0.7):
+        R = pin.utils.rpyToMatrix(ang, 0.3, 0.0)
+        m2 = pin.Model(gc.model)
+        m2.gravity.linear = R.T @ np.array([0.0, 0.0, -9.81])
+        assert np.array_equal(gc(qa, R), pin.computeGeneralizedGravity(m2, m2.createData(), qa))
