@@ -130,3 +130,45 @@ def test_the_virtual_base_wrench_term_is_compiled_before_the_clock():
     name = "facility.base_integrator.wrench.wrench_impulse_into"
     assert sigs["before"].get(name) and sigs["after"][name] == sigs["before"][name]
     assert "wrench_impulse_into" not in str(warmup._dispatchers(load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml")))
+
+
+_PROBE_COMPILED = r"""
+import json, sys
+from pathlib import Path
+from numba.core.registry import CPUDispatcher
+from facility.scenario import load_scenario
+from facility.warmup import warm_up_for
+from facility.compiled.warmup import ensure_warm, warmed
+import facility.run
+
+def signatures():
+    out = {}
+    for m in list(sys.modules.values()):
+        if getattr(m, "__name__", "").startswith(("facility", "controllers")):
+            for v in vars(m).values():
+                if isinstance(v, CPUDispatcher):
+                    out[f"{v.py_func.__module__}.{v.__name__}"] = [str(s) for s in v.signatures]
+    return out
+
+scn = load_scenario(Path(sys.argv[1]), {"duration_s": 0.06})
+warm_up_for(scn)
+ensure_warm("facility")  # in the foreground, whatever the cache held
+before = signatures()
+s = facility.run.run_scenario(scn, None, handle_sigint=False, cycle="compiled")
+print(json.dumps({"before": before, "after": signatures(), "path": s["cycle"]["path"],
+                  "reference_warmed": warmed("reference")}))
+"""
+
+
+@pytest.mark.parametrize("name", ["paper_hil_jt", "paper_hil_fl"])
+def test_the_facility_compiled_cycle_compiles_nothing_in_its_run_and_not_the_reference_cycle(name):
+    proc = subprocess.run([sys.executable, "-c", _PROBE_COMPILED, str(SCENARIO_DIR / f"{name}.yaml")], cwd=REPO,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    before, after = out["before"], out["after"]
+    assert out["path"] == "compiled"
+    grown = {k: v[len(before.get(k, [])):] for k, v in after.items() if len(v) > len(before.get(k, []))}
+    assert not grown, f"compiled inside the run (missing from the warm-up, or other argument types): {grown}"
+    assert after["facility.compiled.facility_kernels.lab_actuate_step_into"]  # the facility's kernels ran
+    assert not out["reference_warmed"] and after["facility.compiled.kernels.sense_into"] == []  # only what it uses
