@@ -57,7 +57,7 @@ def run_one(args, strategy: str) -> None:
         from facility.compiled.warmup import ensure_warm
         from facility.safety.supervisor import Supervisor
 
-        ensure_warm()
+        ensure_warm("facility" if plant.name == "facility" else "reference")  # the plant's kernels only
         sup = Supervisor(scn.safety, plant, trace_columns(plant.joints == "flexible", plant.extra_channels()))
         compiled, why = compiled_cycle(args.cycle, plant, setup.controller, setup.trajectory, sup)
         if compiled is None and args.cycle == "compiled":
