@@ -62,9 +62,10 @@ def test_paper_facility_runs_give_the_readable_trace_bit_for_bit(name, tmp_path)
 
 @pytest.mark.parametrize("update", [
     {"arm.joints": "rigid", "arm.friction.model": "mujoco_frictionloss"},  # saturation instead of the torque loop
+    {"arm.joints": "rigid"},  # Stribeck friction on the links: its rows of M^-1 from mj_solveM
     {"facility.initial_momentum": [0.01, 0.0, 0.02, 0.0, 0.01, 0.005], "facility.kuka_delay_periods": 1},  # h != 0
     {"facility.kuka_interpolate": False, "facility.kuka_period_cycles": 3},
-], ids=["rigid", "momentum_delay", "hold_period3"])
+], ids=["rigid", "rigid_stribeck", "momentum_delay", "hold_period3"])
 def test_facility_variants_give_the_readable_trace_bit_for_bit(update, tmp_path):
     s_r, a, s_c, b = _both("paper_hil_jt", tmp_path, duration_s=1.5, **update)
     assert s_r["status"] == s_c["status"] == "ok"
@@ -99,7 +100,6 @@ def test_a_kuka_ik_stop_on_the_compiled_facility_is_the_readable_one(monkeypatch
     ("hil_jt_sensor_faults", {}, "faults"),
     ("contact_push_hil", {}, "a client"),
     ("paper_hil_jt", {"facility.base_integrator": "acceleration"}, "acceleration form"),
-    ("paper_hil_jt", {"arm.joints": "rigid"}, "Stribeck friction on rigid joints"),
 ])
 def test_facility_runs_without_a_compiled_form_fall_back_and_say_why(name, update, why):
     warmup.ensure_warm("facility")

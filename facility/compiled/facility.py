@@ -4,11 +4,12 @@
 when every stage of the run has a compiled form, else the reason it has not (the loop
 then runs the readable stages; the summary's ``cycle`` block says which ran and why).
 Compiled so far: the facility's free motion (paper_hil_jt, paper_hil_fl and their
-variants): rigid or flexible joints, Stribeck friction on the rotors, gravity
+variants): rigid or flexible joints, Stribeck friction (on the rotors; on rigid joints
+with MuJoCo's mj_solveM called by address, as the readable apply calls it), gravity
 compensation, the momentum-form virtual base, the KUKA's command interface and servo,
 the built-in JT and FL laws, the minimum-jerk reference, the supervisor. Not yet: a
 tool, a client (and its bumper, port), faults, wrench feedback, the acceleration-form
-integrator, Stribeck friction on rigid joints (its mass-matrix solve).
+integrator.
 
 The Pinocchio calls stay Python calls, the readable stages' own: the integrator's
 computeCentroidalMap, GravityCompensation (computeGeneralizedGravity), the controller's
@@ -55,8 +56,6 @@ def facility_cycle(plant, controller, trajectory, supervisor):
     if plant.integrator.mode != "momentum":
         return f"the {plant.integrator.mode} form of the virtual base has no compiled form (the momentum form has)"
     fr = plant._friction
-    if fr is not None and not fr._decoupled:
-        return "Stribeck friction on rigid joints (its mass-matrix solve) has no compiled form yet"
     if type(controller) not in (JacobianTransposeController, FeedbackLinearizationController):
         return f"controller {getattr(controller, 'name', type(controller).__name__)!r} is not a built-in law (Python speed)"
     if type(trajectory) is not MinimumJerkTrajectory:
@@ -97,7 +96,7 @@ class FacilityCycle:
 
     def __init__(self, plant, controller, trajectory, supervisor) -> None:
         from controllers.feedback_linearization import FeedbackLinearizationController
-        from facility.compiled.mjc import mj_forward_fn, mj_step_fn, mju_mat2quat_fn, mju_rotvecquat_fn
+        from facility.compiled.mjc import mj_forward_fn, mj_solvem_fn, mj_step_fn, mju_mat2quat_fn, mju_rotvecquat_fn
 
         self.plant, self.controller, self.trajectory, self.supervisor = plant, controller, trajectory, supervisor
         self.fm = controller.model
@@ -105,12 +104,12 @@ class FacilityCycle:
         fr = plant._friction
         self._nf = 0 if fr is None else len(fr.dofs)
         self.w = Workspace(7, len(supervisor.columns), supervisor.groups,
-                           facility_sizes(plant.kuka.cmd._cap, max(self._nf, 1)))
+                           facility_sizes(plant.kuka.cmd._cap, max(self._nf, 1), plant.model.nv))
         self.fx = np.zeros(FK.X_TABLES + 3 * 6 + 3 * max(self._nf, 1) + plant.kuka.cmd._cap, dtype=np.int64)
         self.q_pin, self.v_pin = self.w.block(K.B_QPIN), self.w.block(K.B_VPIN)
         self.M_pin, self.nle = self.fm.data.M, self.fm.data.nle
         self._fns = {FK.X_STEP: mj_step_fn(), FK.X_FORWARD: mj_forward_fn(), FK.X_MAT2QUAT: mju_mat2quat_fn(),
-                     FK.X_ROTVEC: mju_rotvecquat_fn()}
+                     FK.X_ROTVEC: mju_rotvecquat_fn(), FK.X_SOLVEM: mj_solvem_fn()}
         self.traj = pack_trajectory(trajectory)
         self.refused: SafetyStop | None = None
         self._k = 0
@@ -167,6 +166,8 @@ class FacilityCycle:
             fx[FK.X_FDIAG] = int(fr._decoupled)
             b(FK.F_FGEAR)[:], b(FK.F_FMINV)[:] = fr.gear, fr._minv
             b(FK.F_FC)[:], b(FK.F_FS)[:], b(FK.F_FVS)[:] = fr.fc, fr.fs, fr.vs
+            b(FK.F_FX)[:], b(FK.F_FUNIT)[:] = fr._x.ravel(), fr._unit.ravel()
+        fx[FK.X_NV] = plant.model.nv
         fx[FK.X_PERIOD], fx[FK.X_DELAYC], fx[FK.X_INTERP] = cmd.period, cmd.delay_cycles, int(cmd.interpolate)
         fx[FK.X_CAP], fx[FK.X_HEAD], fx[FK.X_COUNT] = cmd._cap, cmd._head, cmd._count
         fx[FK.X_HASLAST] = int(cmd._t_last is not None)
@@ -241,6 +242,7 @@ class FacilityCycle:
         cmd._k_now = max(cmd._k_now, self._k - 1)
         if plant._friction is not None:
             plant._friction._minv[:] = b(FK.F_FMINV)
+            plant._friction._x[...] = b(FK.F_FX).reshape(plant._friction._x.shape)
 
     @property
     def last_tau(self) -> np.ndarray:

@@ -33,7 +33,7 @@ from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B
 from facility.compiled.kernels import B_GGAIN, B_GLIM, B_HI, B_INFO, B_LAST, B_LIM, B_LO, B_Q, B_QD, B_QPIN
 from facility.compiled.kernels import B_RPOS, B_RROT, B_TAU, B_TAUM, B_TH, B_THD, B_TS, B_TSD, B_VPIN
 from facility.compiled.kernels import I_ACT, I_FLEX, I_GROUPS, I_NCOL, I_NG, I_QQ, I_QV, I_TQ, I_TV, _m, _v
-from facility.compiled.mjc import call_2, call_3
+from facility.compiled.mjc import call_2, call_3, call_solvem
 from facility.friction import _friction_into
 from facility.kernels import momentum_form_advance, pose_chain_into, record_row_into, servo_into, torque_loop_into
 from facility.safety.supervisor import check_row
@@ -46,18 +46,18 @@ __all__ = ["lab_sense_into", "base_into", "lab_actuate_step_into", "N_FACILITY_B
  F_RIL, F_PIL, F_RMI, F_PMI,
  F_SKP, F_SKD, F_SKI, F_SINT, F_SLIM, F_STAU, F_SBIAS,
  F_CQ, F_CPREV, F_CLAST, F_CDELTA, F_CRAMP, F_COUT, F_CVEL, F_PEND,
- F_FGEAR, F_FMINV, F_FC, F_FS, F_FVS) = range(44, 44 + 39)
-N_FACILITY_BLOCKS = 39
+ F_FGEAR, F_FMINV, F_FC, F_FS, F_FVS, F_FX, F_FUNIT) = range(44, 44 + 41)
+N_FACILITY_BLOCKS = 41
 # F_SCAL: integrator dt [s], system mass [kg], h != 0 (1.0/0.0), KUKA servo dt [s], 1 / (period dt) [1/s], friction dt [s]
 S_DT, S_MASS, S_HASH, S_KDT, S_INVRAMP, S_FDT = range(6)
 
 # fx slots: address tables (offsets into fx), ids, flags, the command interface's integer state
 (X_KQ, X_KV, X_KACT, X_LBODY, X_FSITE, X_GRAV, X_FRIC, X_FDIAG, X_NF, X_FDOF, X_FACT, X_FMADR,
  X_PERIOD, X_DELAYC, X_INTERP, X_CAP, X_HEAD, X_COUNT, X_TLAST, X_HASLAST, X_PENDING, X_REFUSED, X_QT,
- X_C0, X_STEP, X_FORWARD, X_MAT2QUAT, X_ROTVEC, X_MADDR, X_DADDR) = range(30)
-# X_STEP..X_ROTVEC: the C addresses of mj_step, mj_forward, mju_mat2Quat, mju_rotVecQuat
+ X_C0, X_STEP, X_FORWARD, X_MAT2QUAT, X_ROTVEC, X_MADDR, X_DADDR, X_SOLVEM, X_NV) = range(32)
+# X_STEP..X_ROTVEC, X_SOLVEM: the C addresses of mj_step, mj_forward, mju_mat2Quat, mju_rotVecQuat, mj_solveM
 # (facility.compiled.mjc.address; called through mjc.call_2 / call_3), X_MADDR/X_DADDR: mjModel*, mjData*
-X_TABLES = 32  # where the address tables and the queue's delivery cycles start
+X_TABLES = 32  # (>= the slots above) where the address tables and the queue's delivery cycles start
 
 
 @njit(cache=True)
@@ -272,13 +272,22 @@ def lab_actuate_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive,
                      _v(ws, ix, B_GGAIN, ng), warn, warn_mask, _v(ws, ix, B_INFO, 4))
     if code >= 0 or fx[X_REFUSED]:
         return code
-    if fx[X_FRIC]:  # facility.friction.StribeckFriction.apply (rotor dofs: no mass-matrix solve)
+    if fx[X_FRIC]:  # facility.friction.StribeckFriction.apply
         nf = fx[X_NF]
         madr = fx[fx[X_FMADR]:fx[X_FMADR] + nf]
+        dofs = fx[fx[X_FDOF]:fx[X_FDOF] + nf]
         if qM[madr[0]] <= 0.0:
             call_2(fx[X_FORWARD], fx[X_MADDR], fx[X_DADDR])  # fresh data: no mass matrix computed yet
+        if not fx[X_FDIAG]:  # rigid joints: the rows of M^-1 for the dofs (mj_solveM on unit rows)
+            nv = fx[X_NV]
+            xs = _v(ws, ix, F_FX, nf * nv)
+            call_solvem(fx[X_SOLVEM], fx[X_MADDR], fx[X_DADDR], xs.ctypes.data,
+                        _v(ws, ix, F_FUNIT, nf * nv).ctypes.data, nf)
+            minv = _v(ws, ix, F_FMINV, nf)
+            for i in range(nf):
+                minv[i] = xs[i * nv + dofs[i]]
         _friction_into(qvel, ctrl, qfrc_passive, qfrc_bias, qM, madr, fx[X_FDIAG] != 0,
-                       fx[fx[X_FDOF]:fx[X_FDOF] + nf], fx[fx[X_FACT]:fx[X_FACT] + nf], _v(ws, ix, F_FGEAR, nf),
+                       dofs, fx[fx[X_FACT]:fx[X_FACT] + nf], _v(ws, ix, F_FGEAR, nf),
                        _v(ws, ix, F_FMINV, nf), _v(ws, ix, F_FC, nf), _v(ws, ix, F_FS, nf), _v(ws, ix, F_FVS, nf),
                        _v(ws, ix, F_SCAL, 6)[S_FDT], qfrc_applied)
     call_2(fx[X_STEP], fx[X_MADDR], fx[X_DADDR])  # mj_step

@@ -32,15 +32,16 @@ def _sizes(n: int, nv: int, ncol: int, ng: int) -> list[int]:
             3, 9, 6, 6]                    # the reference: pos, rot, twist, accel
 
 
-def facility_sizes(queue_cap: int, n_friction: int) -> list[int]:
-    """The facility cycle's extra blocks (facility.compiled.facility_kernels.F_* order)."""
+def facility_sizes(queue_cap: int, n_friction: int, nv: int = 1) -> list[int]:
+    """The facility cycle's extra blocks (facility.compiled.facility_kernels.F_* order); ``nv``: the lab's dofs."""
     n = 7
     return [6, 6, 6, 3, 3, 9, n,               # KUKA q, qd, q_cmd, flange, lab base pos, rot, tau_d
             6, 6, 4, 6, 3, 3, n + 7, 6,        # integrator: v_b, v_b prev, quat prev, h, com_b, com_i, q_pin, scalars
             9, 3, 9, 3,                        # the pose chain's T_inertial_lab and T_mount^-1
             6, 6, 6, 6, 6, 6, 6,               # KUKA servo: kp, kd, ki, integral, limit, tau, bias
             6 * queue_cap, 6, 6, 6, 6, 6, 6, 6,  # command interface: queue, prev, last, delta, ramp, out, vel, pending
-            n_friction, n_friction, n_friction, n_friction, n_friction]  # friction: gear, M^-1, F_c, F_s, v_s
+            n_friction, n_friction, n_friction, n_friction, n_friction,  # friction: gear, M^-1, F_c, F_s, v_s
+            n_friction * nv, n_friction * nv]  # rigid joints: rows of M^-1 (mj_solveM's x) and the unit rows (its y)
 
 
 class Workspace:

@@ -25,7 +25,7 @@ from numba import types
 from numba.extending import intrinsic
 
 __all__ = ["libmujoco", "mj_step_fn", "mj_forward_fn", "mju_quat2mat_fn", "mju_mat2quat_fn", "mju_rotvecquat_fn",
-           "address", "call_2", "call_3"]
+           "mj_solvem_fn", "address", "call_2", "call_3", "call_solvem"]
 
 
 @lru_cache(maxsize=1)
@@ -62,6 +62,15 @@ def mj_forward_fn():
     """``void mj_forward(const mjModel* m, mjData* d)`` (the friction's fresh-data case)."""
     f = libmujoco().mj_forward
     f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    f.restype = None
+    return f
+
+
+@lru_cache(maxsize=1)
+def mj_solvem_fn():
+    """``void mj_solveM(const mjModel* m, mjData* d, mjtNum* x, const mjtNum* y, int n)`` (the friction's rows of M^-1)."""
+    f = libmujoco().mj_solveM
+    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
     f.restype = None
     return f
 
@@ -119,6 +128,22 @@ def call_3(typingctx, fn, a, b, c):
         vp = ir.IntType(8).as_pointer()
         f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [vp, vp, vp]).as_pointer())
         builder.call(f, [builder.inttoptr(args[1], vp), builder.inttoptr(args[2], vp), builder.inttoptr(args[3], vp)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def call_solvem(typingctx, fn, m, d, x, y, n):
+    """``mj_solveM(m, d, x, y, n)`` at address ``fn``: every argument an integer (addresses, and n rows)."""
+    if not all(isinstance(v, types.Integer) for v in (fn, m, d, x, y, n)):
+        return None
+    sig = types.void(fn, m, d, x, y, n)
+
+    def codegen(context, builder, signature, args):
+        vp, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
+        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [vp, vp, vp, vp, i32]).as_pointer())
+        builder.call(f, [builder.inttoptr(a, vp) for a in args[1:5]] + [builder.trunc(args[5], i32)])
         return context.get_dummy_value()
 
     return sig, codegen

@@ -35,9 +35,8 @@ def takes_compiled_cycle(scn) -> bool:
     common = (getattr(scn, "client", None) is None and scn.arm.tool is None and not scn.faults
               and scn.controller.type in ("jacobian_transpose", "feedback_linearization")
               and getattr(scn.trajectory, "relative_to", None) is None)
-    if scn.plant == "facility":  # Stribeck friction on the rotors only (flexible joints)
-        return (common and scn.facility.base_integrator == "momentum" and not scn.wrench_feedback
-                and (scn.arm.friction.model != "stribeck" or scn.arm.joints == "flexible"))
+    if scn.plant == "facility":
+        return common and scn.facility.base_integrator == "momentum" and not scn.wrench_feedback
     return common and scn.plant == "reference" and scn.arm.friction.model != "stribeck"
 
 
@@ -168,7 +167,7 @@ def warm_up_facility() -> None:
     from facility.compiled.mjc import address, mju_mat2quat_fn, mju_rotvecquat_fn
 
     ncol = 105  # 55 + 14 of flexible joints + the facility's 35 + cycle_us
-    w = Workspace(7, ncol, np.zeros((0, 4), dtype=np.int64), facility_sizes(1, 7))
+    w = Workspace(7, ncol, np.zeros((0, 4), dtype=np.int64), facility_sizes(1, 7, 40))
     for slot in (K.I_QQ, K.I_QV, K.I_ACT, K.I_TQ, K.I_TV):
         w.set_addresses(slot, np.arange(7))
     w.block(K.B_BQUAT)[0] = 1.0
