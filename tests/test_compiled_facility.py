@@ -148,3 +148,41 @@ def test_pinocchio_rewrites_the_views_the_facility_cycle_holds():
         m2 = pin.Model(gc.model)
         m2.gravity.linear = R.T @ np.array([0.0, 0.0, -9.81])
         assert np.array_equal(gc(qa, R), pin.computeGeneralizedGravity(m2, m2.createData(), qa))
+
+
+def test_after_a_compiled_run_the_readable_objects_hold_its_end_state():
+    # The compiled cycle keeps its state in its workspace; at the end it hands it back, so what reads
+    # the plant after a run (a summary, the orbit truth) sees the same as after the readable loop.
+    from facility.build import build
+    from facility.compiled import run_compiled_loop
+    from facility.compiled.select import compiled_cycle
+    from facility.rt_loop import run_loop
+    from facility.rt_loop.clock import AsFastAsPossible
+    from facility.safety.supervisor import Supervisor
+    from facility.trace import TraceRecorder, trace_columns
+
+    warmup.ensure_warm("facility")
+    ends = []
+    for compiled in (False, True):
+        scn = load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml", {"duration_s": 0.05})
+        setup = build(scn)
+        plant = setup.plant
+        cols = trace_columns(True, plant.extra_channels())
+        sv = Supervisor(scn.safety, plant, cols)
+        rec = TraceRecorder(cols, None)
+        if compiled:
+            cyc, why = compiled_cycle("compiled", plant, setup.controller, setup.trajectory, sv)
+            res = run_compiled_loop(cyc, 50, scn.dt_s, rec, AsFastAsPossible())
+        else:
+            res = run_loop(plant, setup.controller, setup.trajectory, 50, scn.dt_s, rec, AsFastAsPossible(),
+                           supervisor=sv)
+        st = plant.integrator.state
+        # (the sensors, plant.meas and kuka.q, hold the compiled pass's reading after the last step: the
+        # next cycle's, one step later than the readable loop's last reading)
+        ends.append([st.base_pos_m.copy(), st.base_quat_wxyz.copy(), plant.integrator._vb.copy(),
+                     plant.kuka._integral.copy(), plant.kuka.q_cmd.copy(), plant.kuka.cmd._last.copy(),
+                     setup.controller.out.tau_Nm.copy(), np.array([plant.integrator._k]), plant.data.qpos.copy()])
+        assert res.status == "ok" and res.path == ("compiled" if compiled else "readable")
+    for a, b in zip(*ends):
+        assert np.array_equal(a, b)
+    assert ends[0][7][0] == 50 and np.any(ends[0][0] != 0.0)

@@ -60,7 +60,7 @@ def facility_cycle(plant, controller, trajectory, supervisor):
         return f"controller {getattr(controller, 'name', type(controller).__name__)!r} is not a built-in law (Python speed)"
     if type(trajectory) is not MinimumJerkTrajectory:
         return f"reference {type(trajectory).__name__} has no compiled form yet"
-    parts = [(plant, _PLANT_STAGES + ("flange_target", "sense", "hold")), (controller, _CONTROLLER_STAGES),
+    parts = [(plant, _PLANT_STAGES + ("flange_target", "hold")), (controller, _CONTROLLER_STAGES),
              (controller.model, ("update",)), (trajectory, ("sample",)), (plant.integrator, ("step",)),
              (plant.kuka, ("command", "solve_command", "read", "_servo")), (plant.lwr, ("read", "drive")),
              (plant.kuka.cmd, ("push", "current"))]
@@ -215,7 +215,9 @@ class FacilityCycle:
     def sync(self, row_code: int | None = None) -> None:
         """Copy the workspace back into the readable objects (the plant's Measurement, the
         integrator, the KUKA's servo and command interface, the controller, the supervisor's
-        info of ``row_code``): the controlled stop then runs the readable stages from there."""
+        info of ``row_code``): the controlled stop then runs the readable stages from there.
+        At the end of a run (the runner calls it too) the sensors' copies hold the reading
+        after the last step (the compiled pass senses right after mj_step)."""
         ReferenceCycle.sync(self, row_code)  # the Measurement, the controller's output and model, the info
         plant, b, fx = self.plant, self.w.block, self.fx
         integ, kuka, cmd = plant.integrator, plant.kuka, plant.kuka.cmd

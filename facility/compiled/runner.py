@@ -75,6 +75,8 @@ def run_compiled_loop(cycle, steps: int, dt_s: float, recorder, clock, stop: Sto
                 break
         else:
             k = steps
+        if violation is None:  # the readable objects end where the run ended (as after the readable loop)
+            cycle.sync()
         if violation is not None:
             status = "safety_stop"
             if violation.rampable and plant.physics_ok():
