@@ -54,6 +54,10 @@ s = time.perf_counter()
 check_row(np.zeros(3), np.zeros(3), np.ones(3), np.zeros((0, 4), dtype=np.int64), np.zeros(0), np.zeros(0),
           np.zeros(0, dtype=np.int32), np.zeros(0, dtype=np.bool_), np.zeros(2))
 times["facility.safety.supervisor"] = time.perf_counter() - s
+from facility.compiled.warmup import ensure_warm, takes_compiled_cycle
+if takes_compiled_cycle(scn):  # a real run compiles these in the background on a cold cache (its first run is readable)
+    kind = "facility" if scn.plant == "facility" else "reference"
+    s = time.perf_counter(); ensure_warm(kind); times[f"facility.compiled ({kind})"] = time.perf_counter() - s
 print(f"imports {t1 - t0:.2f} s, load {t2 - t1:.2f} s, build (incl. kernels it calls) {t3 - t2:.2f} s")
 for k, v in times.items():
     print(f"  warm_up {k:<28} {v:6.2f} s")
