@@ -2,7 +2,8 @@
 
 The readable stages (facility.plants, controllers, facility.rt_loop.loop) stay the
 reference implementation; ``compiled_cycle`` offers a compiled form of a run when every
-stage of it has one, and ``run_compiled_loop`` drives it with the readable loop's
+stage of it has one (the reference plant: facility.compiled.reference; the facility in
+free motion: facility.compiled.facility), and ``run_compiled_loop`` drives it with the readable loop's
 contract (rows, supervisor, controlled stop, status). docs/architecture.md, Speed.
 """
 

@@ -58,6 +58,8 @@ S_DT, S_MASS, S_HASH, S_KDT, S_INVRAMP, S_FDT = range(6)
 # X_STEP..X_ROTVEC, X_SOLVEM: the C addresses of mj_step, mj_forward, mju_mat2Quat, mju_rotVecQuat, mj_solveM
 # (facility.compiled.mjc.address; called through mjc.call_2 / call_3), X_MADDR/X_DADDR: mjModel*, mjData*
 X_TABLES = 32  # (>= the slots above) where the address tables and the queue's delivery cycles start
+if X_NV >= X_TABLES:  # the slots would overlap the tables
+    raise ImportError("facility_kernels: X_TABLES must follow the last fx slot")
 
 
 @njit(cache=True)
