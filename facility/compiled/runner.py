@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from facility.rt_loop.loop import LoopResult, StopRequest, _controlled_stop, _HeldOutput, fault_status
+from facility.rt_loop.loop import LoopResult, StopRequest, _HeldOutput, fault_status, stop_after
 from facility.safety.supervisor import Violation
 
 __all__ = ["run_compiled_loop"]
@@ -79,13 +79,9 @@ def run_compiled_loop(cycle, steps: int, dt_s: float, recorder, clock, stop: Sto
             cycle.sync()
         if violation is not None:
             status = "safety_stop"
-            if violation.rampable and plant.physics_ok():
-                held = _HeldOutput(len(cycle.last_tau))
-                k, violation.stop_note = _controlled_stop(plant, controller, trajectory_sampler(cycle), recorder,
-                                                          k, dt_s, cycle.last_tau.copy(), ramp_steps, clock, flexible,
-                                                          n_extra, held, controller.out)
-            else:
-                violation.stop_note = "no controlled stop: the simulated state is not trustworthy"
+            k = stop_after(violation, plant, controller, trajectory_sampler(cycle), recorder, k, dt_s,
+                           cycle.last_tau.copy(), ramp_steps, clock, flexible, n_extra,
+                           _HeldOutput(len(cycle.last_tau)), controller.out)
     except Exception as exc:  # noqa: BLE001 - a fault ends the run, the trace is kept
         status, violation = fault_status(exc, plant, k * dt_s, supervised=True)  # the compiled pass always checks rows
     finally:

@@ -15,7 +15,7 @@ from facility.plants.base import Plant
 from facility.safety.supervisor import Supervisor, Violation
 from facility.trace import TraceRecorder
 
-__all__ = ["run_loop", "LoopResult", "STAGES"]
+__all__ = ["run_loop", "LoopResult", "STAGES", "stop_after", "fault_status"]
 
 # Stage names of one cycle, in order (benchmarks print them). "base_integrator" reads
 # MuJoCo's base on the reference plant; "gravity_torque_loop" and "kuka_ik_servo" are the
@@ -184,11 +184,8 @@ def run_loop(plant: Plant, controller: Controller, trajectory, steps: int, dt_s:
             k = steps
         if violation is not None:
             status = "safety_stop"
-            if violation.rampable and plant.physics_ok():
-                k, violation.stop_note = _controlled_stop(plant, controller, reference_at, recorder, k, dt_s,
-                                                          last_tau, ramp_steps, clock, flexible, n_extra, held, out)
-            else:
-                violation.stop_note = "no controlled stop: the simulated state is not trustworthy"
+            k = stop_after(violation, plant, controller, reference_at, recorder, k, dt_s, last_tau, ramp_steps,
+                           clock, flexible, n_extra, held, out)
     except Exception as exc:  # noqa: BLE001 - a fault ends the run, the trace is kept
         status, violation = fault_status(exc, plant, k * dt_s, supervised=check is not None)
     finally:
@@ -220,6 +217,20 @@ def fault_status(exc: Exception, plant, t_s: float, supervised: bool) -> tuple[s
     if isinstance(exc, FacilityError):
         return f"{type(exc).__name__}: {exc}", None
     return f"fault: {type(exc).__name__}: {exc}", None
+
+
+def stop_after(violation: Violation, plant, controller, reference_at, recorder, k: int, dt_s: float, last_tau,
+               ramp_steps: int, clock, flexible: bool, n_extra: int, held: _HeldOutput,
+               last_out: ControlOutput | None) -> int:
+    """After ``violation`` at cycle k-1 (the readable and the compiled loop): the controlled
+    stop (``_controlled_stop``) if the rule allows one and the physics is still trustworthy,
+    else the note why not, in ``violation.stop_note``. Returns the cycles done."""
+    if violation.rampable and plant.physics_ok():
+        k, violation.stop_note = _controlled_stop(plant, controller, reference_at, recorder, k, dt_s, last_tau,
+                                                  ramp_steps, clock, flexible, n_extra, held, last_out)
+    else:
+        violation.stop_note = "no controlled stop: the simulated state is not trustworthy"
+    return k
 
 
 def _controlled_stop(plant, controller, reference_at, recorder, k: int, dt_s: float, last_tau,
