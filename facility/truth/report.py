@@ -59,6 +59,8 @@ def truth_rows(s: dict) -> list[tuple[str, str]]:
     c = t.get("compare")
     if c:
         fails = c.get("failures") or []
-        rows.append(("  compare (ideal-facility tol.)", "PASS" if c["passed"] else
-                     f"FAIL ({len(fails)}: {', '.join(fails[:4])}{' ...' if len(fails) > 4 else ''})"))
+        # compare's default tolerances are an ideal facility's (facility/compare.py): beyond them is
+        # a figure of the emulation, not a failed run (the run's status is its own line)
+        rows.append(("  vs compare's default tolerances", "all channels within" if c["passed"] else
+                     f"{len(fails)} beyond: {', '.join(fails[:4])}{' ...' if len(fails) > 4 else ''}"))
     return rows
