@@ -83,9 +83,10 @@ def test_no_client_no_port_whatever_the_block_says(tmp_path):
 def test_compiled_port_step_is_the_numpy_path_bit_for_bit(active):
     """ClientPort.step's one compiled call (facility.passivity.port.port_step) against its numpy path.
 
-    The numpy path runs with ``reserve_in_flight`` and the virtual client's position equal to the
-    rendered one: the reserve is then max(-F 0, 0) = 0 and E - 0 + 0 = E exactly, so that path is
-    the plain observer/controller in numpy. Random forces, velocities and rendered displacements
+    The numpy path runs with ``reserve_in_flight`` and the virtual client's position placed so
+    that the pending displacement d = x + h v_c - x_r has the sign of F on every axis (1 um): the
+    reserve is then max(-F d, 0) = 0 and E - 0 + 0 = E exactly, so that path is the plain
+    observer/controller in numpy. Random forces, velocities and rendered displacements
     (contact-sized: tens of N, mm/s, um a step), the controller both off and on (mass 200 kg,
     1 ms): E, alpha and the force handed to the client must agree bit for bit, every step.
     """
@@ -101,8 +102,10 @@ def test_compiled_port_step_is_the_numpy_path_bit_for_bit(active):
         v = rng.normal(0.0, 2e-3, 3)
         pos = pos + rng.normal(0.0, 2e-6, 3)
         w_a, w_b = w.copy(), w.copy()
-        fused.step(w_a, v, pos, pos)
-        numpy_path.step(w_b, v, pos, pos)
+        x = pos - 1e-3 * (w[:3] * numpy_path.b + v) + np.sign(w[:3]) * 1e-6
+        fused.step(w_a, v, pos, x)
+        numpy_path.step(w_b, v, pos, x)
+        assert (numpy_path._reserve == 0).all()
         np.testing.assert_array_equal(w_a, w_b)
         np.testing.assert_array_equal(fused.pc.energy_J, numpy_path.pc.energy_J)
         np.testing.assert_array_equal(fused.pc.alpha, numpy_path.pc.alpha)

@@ -9,6 +9,8 @@ to ``observe: false``); the compensation (``delay``, ``integrator``) is off by d
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from facility.passivity.observer import ALPHA_MAX_NS_PER_M, V_FLOOR_MPS
@@ -25,7 +27,7 @@ class PassivityCfg(Strict):
     integrator: bool = Field(False, description="the virtual client's passive integrator (facility.client.virtual 'passive': its rotational excess paid back) instead of 'midpoint'")
     alpha_max_Ns_per_m: float = Field(ALPHA_MAX_NS_PER_M, gt=0.0, le=1e7, allow_inf_nan=False, description="cap of the damping [N s/m]; default 2 sqrt(1e5 N/m x 200 kg), the map's stiffest contact critically damped")
     v_floor_mps: float = Field(V_FLOOR_MPS, ge=0.0, le=1.0, allow_inf_nan=False, description="no damping below this commanded speed [m/s] (the KUKA's resolution per second)")
-    reserve_in_flight: bool = Field(False, description="the delay's controller keeps the energy in flight in reserve: it drives the port's E to max(-F (x_c - x_r), 0) (the energy the commanded, not yet rendered displacement owes the environment), not to 0 (docs/passivity.md section 2b)")
+    in_flight: Literal["net", "reserve", "none"] = Field("net", description="what the delay's controller does with the energy in flight, F d (d = x_c - x_r, the displacement the virtual client has commanded and the KUKA has not rendered yet): net (default) drives the port's E to -F d, both signs, so it dissipates only the net energy the loop creates; reserve drives E to max(-F d, 0) (pays energy owed to the environment early, keeps E >= -1e-3 J longer, over-dissipates); none drives E to 0 (the textbook controller: pays the energy in flight as if created) (docs/passivity.md section 2b)")
     max_emulation_energy_J: float | None = Field(None, gt=0.0, allow_inf_nan=False, description="safety stop (rule emulation_energy) when the observed energy the loop created exceeds this [J]; null: no rule (needs observe or delay)")
 
     @model_validator(mode="after")

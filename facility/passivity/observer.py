@@ -43,10 +43,42 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["DelayPassivity", "ConductancePassivity", "delay_pc_step", "conductance_pc_step", "warm_up"]
+__all__ = ["DelayPassivity", "ConductancePassivity", "damper_axis", "delay_pc_step", "conductance_pc_step", "warm_up"]
 
 ALPHA_MAX_NS_PER_M = 2.0 * (1e5 * 200.0) ** 0.5  # critical damping, k = 1e5 N/m on 200 kg (the map's stiffest)
 V_FLOOR_MPS = 1e-5  # below what the KUKA renders measurably (0.01 mm per s): docs/passivity.md
+
+
+@njit(cache=True)
+def damper_axis(G, F, v, b, alpha_max, v_floor):
+    """One axis of the delay's controller: the damping alpha [N s/m] and force u [N] that make
+    (F + u)(v + b u) = G (E exactly 0), or (0, 0) when no action is needed or allowed.
+
+    Args:
+        G: E(k-1) / h + P_r [W] (the energy the port may give this step, per step).
+        F: force fed to the body [N]. v: its commanded velocity without the controller [m/s].
+        b: the body's mobility within the step [m/(N s)]. alpha_max: cap. v_floor: no action below |v|.
+    """
+    p0 = F * v
+    if G - p0 >= 0.0 or abs(v) < v_floor:
+        return 0.0, 0.0
+    # The damper u = -a vn, vn = v + b u = v / (1 + b a), that makes E exactly 0:
+    # (F + u) vn = G, a quadratic in u; its root nearest 0 (numerically stable form).
+    bb = v + b * F
+    a = alpha_max
+    if b == 0.0:
+        a = -(G - p0) / (v * v)
+    else:
+        disc = bb * bb - 4.0 * b * (p0 - G)
+        if disc >= 0.0:  # else: more than the body can give in one step, the most it can
+            root = disc ** 0.5
+            ut = 2.0 * (G - p0) / (bb + root if bb >= 0.0 else bb - root)
+            vn = v + b * ut
+            if vn * v > 0.0:
+                a = -ut / vn
+    if a > alpha_max or a < 0.0:
+        a = alpha_max
+    return a, -a * v / (1.0 + b * a)  # a damper: never holds the body still, never adds energy
 
 
 @njit(cache=True)
@@ -66,29 +98,10 @@ def delay_pc_step(E, alpha, u, F, v_c, p_r, b, h, alpha_max, v_floor, active):
     """
     for i in range(E.shape[0]):
         G = E[i] / h + p_r[i]
-        p0 = F[i] * v_c[i]
-        ui = 0.0
-        if active != 0 and G - p0 < 0.0 and abs(v_c[i]) >= v_floor:
-            # The damper u = -a vn, vn = v_c + b u = v_c / (1 + b a), that makes E exactly 0:
-            # (F + u) vn = G, a quadratic in u; its root nearest 0 (numerically stable form).
-            bb = v_c[i] + b * F[i]
-            a = alpha_max
-            if b == 0.0:
-                a = -(G - p0) / (v_c[i] * v_c[i])
-            else:
-                disc = bb * bb - 4.0 * b * (p0 - G)
-                if disc >= 0.0:  # else: more than the body can give in one step, the most it can
-                    root = disc ** 0.5
-                    ut = 2.0 * (G - p0) / (bb + root if bb >= 0.0 else bb - root)
-                    vn = v_c[i] + b * ut
-                    if vn * v_c[i] > 0.0:
-                        a = -ut / vn
-            if a > alpha_max or a < 0.0:
-                a = alpha_max
-            ui = -a * v_c[i] / (1.0 + b * a)  # a damper: never holds the body still, never adds energy
-            alpha[i] = a
-        else:
-            alpha[i] = 0.0
+        a, ui = 0.0, 0.0
+        if active != 0:
+            a, ui = damper_axis(G, F[i], v_c[i], b, alpha_max, v_floor)
+        alpha[i] = a
         u[i] = ui
         E[i] = h * (G - (F[i] + ui) * (v_c[i] + b * ui))
 

@@ -26,9 +26,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from facility.passivity.observer import DelayPassivity, delay_pc_step
+from facility.passivity.observer import DelayPassivity, damper_axis, delay_pc_step
 
-__all__ = ["ClientPort", "make_client_port", "port_step", "warm_up", "PORT_CHANNELS", "BETA_CHANNELS", "record_beta"]
+__all__ = ["ClientPort", "make_client_port", "port_step", "pair_port_step", "warm_up", "PORT_CHANNELS", "BETA_CHANNELS", "record_beta"]
 
 PORT_CHANNELS = ["port_energy_J"] + [f"passivity_alpha_{a}" for a in "xyz"]
 BETA_CHANNELS = ["passivity_beta_J", "passivity_beta"]
@@ -65,13 +65,126 @@ def port_step(E, alpha, u, F, v_mps, lab_pos_m, p_prev, F_prev, v_c, p_r, b, h, 
         F[i] += u[i]
 
 
+IN_FLIGHT_MODES = {"none": 0, "reserve": 1, "net": 2}
+
+
+@njit(cache=True)
+def pair_port_step(E, alpha, u, wrench, c, v, w, R, inv_I_b, m, p_s, p_s_prev, q_lab, lab_pos, lab_rot, r_b_prev,
+                   F_prev, d_pending, h, alpha_max, v_floor, active, in_flight):
+    """The port of a contact between the two virtual bodies (servicer tool and client), one step, in place.
+
+    The port's velocity is the relative one at the servicer's tool point p_s (inertial, the point
+    the wrist wrench is taken about): the client's material point there minus the tool point.
+    The controller's force is a pair: +u on the client at p_s (``wrench`` about the client COM
+    gets u and the torque (p_s - c - v h/2) x u), -u on the servicer at p_s (the plant applies
+    it to the base integrator's momentum in the same cycle), so the pair's linear and angular
+    momentum cancel to rounding (docs/passivity.md section 7c).
+
+    Args:
+        E, alpha, u: the observer's energy per axis [J], the damping [N s/m], the client's force [N] (3,).
+        wrench: the client's wrench about its COM, inertial [N, N m] (6,), updated in place.
+        c, v, w, R, inv_I_b, m: the virtual client before its step: COM [m], velocity [m/s],
+            angular velocity [rad/s], attitude (client -> inertial), 1 / body inertia [1/(kg m^2)], mass [kg].
+        p_s: the servicer's virtual tool point now [m]; p_s_prev: at the last step (updated).
+        q_lab: the lab tool point now, inertial [m]; lab_pos, lab_rot: the mockup's sensed pose, inertial.
+        r_b_prev: the mockup's material point at the lab tool point at the last step, mockup axes (updated).
+        F_prev: the force held over the last interval (updated). d_pending: out, the pending
+            relative displacement (commanded minus rendered) [m] (3,).
+        in_flight: 0 E to 0; 1 E to max(-F d, 0) (the reserve); 2 E to -F d (the net: energy in
+            flight is neither paid early nor owed; docs/passivity.md section 2b).
+    """
+    F = wrench[:3]
+    r = np.empty(3)
+    for i in range(3):
+        r[i] = p_s[i] - c[i]
+    # The client's material point at p_s: commanded mean velocity over the step (the midpoint
+    # integrator's translation, the angular velocity at the step's start); the tool point's
+    # virtual velocity over the interval just ended.
+    wr = np.empty(3)
+    wr[0] = w[1] * r[2] - w[2] * r[1]
+    wr[1] = w[2] * r[0] - w[0] * r[2]
+    wr[2] = w[0] * r[1] - w[1] * r[0]
+    # Rendered: the mockup's point that was at the lab tool point last step, where it is now,
+    # relative to the lab tool point now (the relative displacement over the interval).
+    rb = np.empty(3)
+    for i in range(3):
+        rb[i] = lab_pos[i] - q_lab[i] + lab_rot[i, 0] * r_b_prev[0] + lab_rot[i, 1] * r_b_prev[1] \
+            + lab_rot[i, 2] * r_b_prev[2]
+    rl = np.empty(3)
+    for i in range(3):
+        rl[i] = q_lab[i] - lab_pos[i]
+    for i in range(3):  # this step's material point, mockup axes (R^T (q_lab - lab_pos))
+        r_b_prev[i] = lab_rot[0, i] * rl[0] + lab_rot[1, i] * rl[1] + lab_rot[2, i] * rl[2]
+    # Pending: the same client point (virtual body axes) rendered, minus the tool rendered:
+    # commanded relative position 0 now (the point is at p_s), d = 0 - rendered relative position,
+    # plus the relative displacement this step commands (below).
+    rv = np.empty(3)
+    for i in range(3):
+        rv[i] = R[0, i] * r[0] + R[1, i] * r[1] + R[2, i] * r[2]
+    for i in range(3):
+        d_pending[i] = rl[i] - (lab_rot[i, 0] * rv[0] + lab_rot[i, 1] * rv[1] + lab_rot[i, 2] * rv[2])
+    # The mobility of the client's point per axis: h/2 (1/m + ([r]x^T I^-1 [r]x)_ii), I^-1 = R diag R^T.
+    Iw = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            Iw[i, j] = R[i, 0] * inv_I_b[0] * R[j, 0] + R[i, 1] * inv_I_b[1] * R[j, 1] + R[i, 2] * inv_I_b[2] * R[j, 2]
+    for i in range(3):
+        # ([r]x^T Iw [r]x)_ii = k^T Iw k, k = r x e_i (the client point's response to a force at r)
+        k0 = 0.0 if i == 0 else (-r[2] if i == 1 else r[1])
+        k1 = (r[2] if i == 0 else (0.0 if i == 1 else -r[0]))
+        k2 = (-r[1] if i == 0 else (r[0] if i == 1 else 0.0))
+        kk = (k0 * (Iw[0, 0] * k0 + Iw[0, 1] * k1 + Iw[0, 2] * k2) + k1 * (Iw[1, 0] * k0 + Iw[1, 1] * k1 + Iw[1, 2] * k2)
+              + k2 * (Iw[2, 0] * k0 + Iw[2, 1] * k1 + Iw[2, 2] * k2))
+        vc = v[i] + F[i] * (h / (2.0 * m)) + wr[i] - (p_s[i] - p_s_prev[i]) / h
+        pr = rb[i] * (F_prev[i] / h)
+        d_pending[i] += h * vc  # to the relative position this step commands
+        shift = 0.0
+        if in_flight != 0:
+            shift = -F[i] * d_pending[i]
+            if in_flight == 1 and shift < 0.0:
+                shift = 0.0
+        b = 0.5 * h * (1.0 / m + kk)
+        G = (E[i] - shift) / h + pr
+        a, ui = 0.0, 0.0
+        if active != 0:
+            a, ui = damper_axis(G, F[i], vc, b, alpha_max, v_floor)
+        alpha[i] = a
+        u[i] = ui
+        E[i] = h * (G - (F[i] + ui) * (vc + b * ui)) + shift
+        F_prev[i] = F[i]
+        p_s_prev[i] = p_s[i]
+    # the pair: +u on the client at p_s, about its COM with the lever the exact held-force
+    # translation needs (the client's c x u integrates to h (c + v h/2) x u over the step)
+    for i in range(3):
+        r[i] = p_s[i] - c[i] - 0.5 * h * v[i]
+    wrench[3] += r[1] * u[2] - r[2] * u[1]
+    wrench[4] += r[2] * u[0] - r[0] * u[2]
+    wrench[5] += r[0] * u[1] - r[1] * u[0]
+    for i in range(3):
+        F[i] += u[i]
+
+
 class ClientPort:
-    """The client F/T port's observer (and controller if ``active``), preallocated."""
+    """The client F/T port's observer (and controller if ``active``), preallocated.
+
+    Two kinds of port: against a bumper fixed in inertial space (``step``: the client's COM
+    velocity, the force at its COM), and, after ``bind_pair``, a contact between the two
+    virtual bodies (``step_pair``: the relative velocity at the servicer's tool point, the
+    controller's force as an equal and opposite pair there; ``reaction_impulse`` is the
+    servicer's half).
+
+    Args:
+        in_flight: "none" (E driven to 0), "reserve" (to max(-F d, 0)) or "net" (to -F d): the
+            energy the commanded, not yet rendered displacement d will exchange (docs/passivity.md 2b).
+    """
 
     def __init__(self, mass_kg: float, dt_s: float, active: bool, alpha_max: float, v_floor_mps: float,
-                 max_emulation_energy_J: float | None, reserve_in_flight: bool = False) -> None:
+                 max_emulation_energy_J: float | None, reserve_in_flight: bool = False, in_flight: str = "none") -> None:
         self.h = float(dt_s)
-        self.reserve_in_flight = bool(reserve_in_flight)
+        if reserve_in_flight:
+            in_flight = "reserve"
+        self.in_flight = IN_FLIGHT_MODES[in_flight]
+        self.reserve_in_flight = self.in_flight == 1
         self._reserve = np.zeros(3)
         self.b = self.h / (2.0 * mass_kg)
         self.pc = DelayPassivity(3, dt_s, self.b, alpha_max, v_floor_mps, active)
@@ -80,22 +193,79 @@ class ClientPort:
         self._p_prev = None
         self._v_c = np.zeros(3)
         self._p_r = np.zeros(3)
+        self.pair = None  # bind_pair: (virtual client, lab_pos, lab_rot)
+        self.d_pending = np.zeros(3)
+
+    def bind_pair(self, virtual, lab_pos_m: np.ndarray, lab_rot: np.ndarray) -> None:
+        """Make this a port between the two virtual bodies: ``step_pair`` reads the virtual
+        client and the mockup's sensed pose (arrays updated in place by the client side)."""
+        self.pair = (virtual, lab_pos_m, lab_rot, 1.0 / np.asarray(virtual.inertia_kgm2, float))
+        self._p_s_prev = np.zeros(3)
+        self._r_b_prev = np.zeros(3)
+        self._first = True
+        self.point_m = np.zeros(3)  # the pair's point (the servicer's tool point) of the last step
+        self._p_s_now = np.zeros(3)
+        self._q_lab_now = np.zeros(3)
+
+    def set_points(self, p_s_m: np.ndarray, q_lab_m: np.ndarray) -> None:
+        """The servicer's tool point for this cycle's ``step``: virtual and rendered (lab), inertial [m]."""
+        self._p_s_now[:] = p_s_m
+        self._q_lab_now[:] = q_lab_m
+        self._impulse = np.zeros(6)
 
     def reset(self) -> None:
         self.pc.reset()
         self._F_prev[:] = 0.0
         self._p_prev = None
+        if self.pair is not None:
+            self._first = True
 
     @property
     def energy_J(self) -> float:
         return float(self.pc.energy_J.sum())
 
+    def step_pair(self, wrench_com_i: np.ndarray, p_s_m: np.ndarray, q_lab_m: np.ndarray) -> None:
+        """One cycle of the two-body port (``pair_port_step``), before the virtual client integrates.
+
+        Args:
+            wrench_com_i: the client's wrench about its COM, inertial (6,), the pair's force added.
+            p_s_m: the servicer's virtual tool point now, inertial [m].
+            q_lab_m: the lab tool point now, mapped to inertial [m].
+        """
+        vc, lab_pos, lab_rot, inv_I = self.pair
+        if self._first:  # nothing rendered yet: the rendered interval starts here
+            self._first = False
+            self._p_s_prev[:] = p_s_m
+            self._F_prev[:] = 0.0
+            self._r_b_prev[:] = lab_rot.T @ (q_lab_m - lab_pos)
+        pc = self.pc
+        pair_port_step(pc.energy_J, pc.alpha, pc.force_N, wrench_com_i, vc.pos_m, vc.linvel_mps, vc.angvel_radps,
+                       vc.R, inv_I, vc.mass_kg, p_s_m, self._p_s_prev, q_lab_m, lab_pos, lab_rot, self._r_b_prev,
+                       self._F_prev, self.d_pending, self.h, pc.alpha_max, pc.v_floor_mps, pc.active, self.in_flight)
+        self.point_m[:] = p_s_m
+
+    def reaction_impulse(self, com_i_m: np.ndarray) -> np.ndarray | None:
+        """The servicer's half of the last ``step_pair``'s force pair: -u h at the tool point, as an
+        impulse about the system COM ``com_i_m`` (inertial) [N s, N m s] (6,); None when u = 0."""
+        u = self.pc.force_N
+        if not (u[0] != 0.0 or u[1] != 0.0 or u[2] != 0.0):
+            return None
+        j = self._impulse
+        j[:3] = u
+        j[:3] *= -self.h
+        j[3:] = np.cross(self.point_m - com_i_m, j[:3])
+        return j
+
     def step(self, wrench_com_i: np.ndarray, v_mps: np.ndarray, lab_pos_m: np.ndarray,
              pos_m: np.ndarray | None = None) -> None:
         """One cycle: observe, act (module docstring); ``pos_m`` the virtual client's position
-        (inertial, before this step), needed only with ``reserve_in_flight``."""
+        (inertial, before this step), needed only with an ``in_flight`` mode. A bound pair
+        port runs ``step_pair`` on the points of the last ``set_points``."""
+        if self.pair is not None:
+            self.step_pair(wrench_com_i, self._p_s_now, self._q_lab_now)
+            return
         F = wrench_com_i[:3]
-        if not self.reserve_in_flight and self._p_prev is not None:
+        if self.in_flight == 0 and self._p_prev is not None:
             pc = self.pc
             port_step(pc.energy_J, pc.alpha, pc.force_N, F, v_mps, lab_pos_m, self._p_prev, self._F_prev,
                       self._v_c, self._p_r, self.b, self.h, pc.alpha_max, pc.v_floor_mps, pc.active)
@@ -110,17 +280,24 @@ class ClientPort:
             self._p_r *= self._F_prev / self.h
             self._p_prev[:] = lab_pos_m
         self._F_prev[:] = F
-        if self.reserve_in_flight:
+        if self.in_flight != 0:
             # The energy in flight (docs/passivity.md, section 2b): the displacement the virtual
-            # client has commanded and the KUKA has not rendered yet, x_c - x_r, is committed
-            # (RSI delay periods, interpolation, servo); against F it will put F (x_c - x_r) into
-            # the port's E. Where that is negative (energy owed to the environment) the
-            # controller keeps it in reserve: it drives E to R = max(-F (x_c - x_r), 0), not to 0.
+            # client has commanded and the KUKA has not rendered yet, d = x_c - x_r, is committed
+            # (RSI delay periods, interpolation, servo); against F it will put F d into the
+            # port's E. "reserve": where that is negative (energy owed to the environment) the
+            # controller keeps it in reserve, E driven to R = max(-F d, 0); "net": E driven to
+            # R = -F d, both signs (what comes back is not paid for: only the net is dissipated).
+            # d runs from what E has rendered (lab_pos, one step old) to what it has commanded
+            # (the position this step commands, x + h v_c): the displacement E has not seen rendered.
             R = self._reserve
-            np.subtract(pos_m, lab_pos_m, out=R)
-            R *= F
+            d = self.d_pending
+            np.multiply(self._v_c, self.h, out=d)
+            d += pos_m
+            d -= lab_pos_m
+            np.multiply(d, F, out=R)
             np.negative(R, out=R)
-            np.maximum(R, 0.0, out=R)
+            if self.in_flight == 1:
+                np.maximum(R, 0.0, out=R)
             E = self.pc.energy_J
             E -= R
             u = self.pc.step(F, self._v_c, self._p_r)
@@ -146,12 +323,16 @@ def make_client_port(cfg, mass_kg: float, dt_s: float) -> ClientPort | None:
     if cfg is None or not (cfg.observe or cfg.delay):
         return None
     return ClientPort(mass_kg, dt_s, cfg.delay, cfg.alpha_max_Ns_per_m, cfg.v_floor_mps, cfg.max_emulation_energy_J,
-                      cfg.reserve_in_flight)
+                      in_flight=cfg.in_flight if cfg.delay else "none")
 
 
 def warm_up() -> None:
-    """Compile ``port_step`` for the argument types the rig passes (float64 arrays, C views, floats, int)."""
+    """Compile ``port_step`` and ``pair_port_step`` for the argument types the rig passes (float64
+    arrays, C views, floats, ints)."""
     w = np.zeros(6)
     z = np.zeros(3)
     port_step(z.copy(), z.copy(), z.copy(), w[:3], z, z, z.copy(), z.copy(), z.copy(), z.copy(),
               1e-6, 1e-3, 1.0, 1e-5, 0)
+    x = np.zeros(25)
+    pair_port_step(z.copy(), z.copy(), z.copy(), w, z, z, z, x[16:25].reshape(3, 3), np.ones(3), 1.0, z,
+                   z.copy(), z, z, np.eye(3), z.copy(), z.copy(), z.copy(), 1e-3, 1.0, 1e-5, 0, 0)

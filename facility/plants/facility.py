@@ -143,12 +143,18 @@ class FacilityPlant(MujocoPlant):
         self._port = None if self.client is None else self.client.passivity  # issue 13: the client F/T port
         # issue 13 item 3: facility.passivity.integrator -> columns passivity_beta_J, passivity_beta
         self._passive_integrator = self.client is not None and self.client.virtual.integrator == "passive"
-        # The delay controller's damping u on the virtual client is a force between the two virtual
-        # bodies when the contact is between them (no bumper fixed in inertial space): its reaction
-        # -u goes to the servicer's base wrench, a step late (the servicer integrates first), so the
-        # total momentum stays the orbit's (docs/passivity.md section 7b).
-        self._pc_react = (self._port is not None and self._port.pc.active == 1 and self.bumper is None
-                          and self._wrench_i is not None and self.ft is not None)  # ft.read rewrites it each cycle
+        # When the contact is between the two virtual bodies (no bumper fixed in inertial space) the
+        # port is a two-body one: the relative velocity at the servicer's tool point, the delay
+        # controller's force an equal and opposite pair there, its servicer half applied to the
+        # base integrator's momentum in the same cycle, so the virtual total momentum is conserved
+        # to rounding (docs/passivity.md section 7c). It needs the wrist wrench's tool point.
+        self._pc_react = (self._port is not None and self.bumper is None
+                          and self._wrench_i is not None and self.ft is not None)
+        if self._pc_react:
+            self._port.bind_pair(self.client.virtual, self.client.lab_pos, self.client.lab_rot)
+            self._tool_site_id = m.site(LWR_PREFIX + TOOL_SITE).id
+            self._p_tool_virtual = np.zeros(3)
+            self._p_tool_lab = np.zeros(3)
         self._energy_rule_armed = True
         # Fault injection (facility.faults): None without runtime faults, and every hook is skipped.
         tool_site = m.site(LWR_PREFIX + TOOL_SITE).id
@@ -270,12 +276,26 @@ class FacilityPlant(MujocoPlant):
         return meas
 
     def base_state(self, meas: Measurement, t_s: float) -> ServicerState:
-        if self._pc_react:  # the reaction of last step's damping on the client (force at the tool point)
-            self._wrench_i[:3] -= self._port.pc.force_N
         self._state = self.integrator.step(meas.q_rad, meas.qd_radps, self._wrench_i)
+        if self._pc_react:  # the two-body port's points: the virtual tool point and the lab's, inertial
+            self._pair_points()
         if self.client is not None:  # the virtual client from the flange wrench; the gripper
             self.client.advance(self.model, self.data)
+        if self._pc_react:  # the servicer's half of the controller's force pair, this same cycle
+            j = self._port.reaction_impulse(self.integrator._com_i)
+            if j is not None:
+                self.integrator.apply_impulse(j)
         return self._state
+
+    def _pair_points(self) -> None:
+        """The servicer's tool point now: virtual (base pose and the integrator's tool point in the
+        base frame at this sample) and rendered (the lab's tool site through T_inertial_lab)."""
+        st, port = self._state, self._port
+        mujoco.mju_rotVecQuat(self._p_tool_virtual, self.integrator._tool_b, st.base_quat_wxyz)
+        self._p_tool_virtual += st.base_pos_m
+        np.dot(self._R_il, self.data.site_xpos[self._tool_site_id], out=self._p_tool_lab)
+        self._p_tool_lab += self._p_il
+        port.set_points(self._p_tool_virtual, self._p_tool_lab)
 
     def actuate(self, tau_cmd_Nm: np.ndarray) -> None:
         d, meas = self.data, self.meas

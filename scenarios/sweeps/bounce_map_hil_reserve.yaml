@@ -1,5 +1,5 @@
 # bounce_map_hil's long-delay corner with the delay controller keeping the energy in flight in
-# reserve (facility.passivity.reserve_in_flight, docs/passivity.md section 2b): KUKA period 12 ms
+# reserve (facility.passivity.in_flight: reserve, docs/passivity.md section 2b): KUKA period 12 ms
 # x delay 0-3 periods x servo 10 / 15 / 25 Hz x k = 1e4 / 1e5 N/m, compensated: 24 cases.
 # Same energy rule as bounce_map_hil (0.25 J). scripts/bounce_map.py --facility runs it too.
 scenario: ../bounce_1d_hil.yaml
@@ -9,7 +9,7 @@ description: bounce_1d_hil at 12 ms x delay x servo x k, compensated with the in
 set:
   client.bumper.damping_Ns_per_m: 0.0
   facility.passivity.delay: true
-  facility.passivity.reserve_in_flight: true
+  facility.passivity.in_flight: reserve
   facility.passivity.max_emulation_energy_J: 0.25
 
 grid:
