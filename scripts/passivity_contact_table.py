@@ -22,8 +22,9 @@ ARM = {"arm.joints": "flexible", "arm.friction.model": "stribeck",
        "arm.friction.coulomb_Nm": [0.55, 0.87, 0.64, 1.28, 0.84, 0.30, 0.56],
        "arm.friction.viscous_Nms_per_rad": [1.0, 1.0, 0.5, 0.5, 0.3, 0.1, 0.1]}
 VARIANTS = {"off": {"facility.passivity.observe": True},
-            "on": {"facility.passivity.delay": True},
-            "on+reserve": {"facility.passivity.delay": True, "facility.passivity.reserve_in_flight": True}}
+            "on (net, the default)": {"facility.passivity.delay": True},
+            "on, in_flight none": {"facility.passivity.delay": True, "facility.passivity.in_flight": "none"},
+            "on, in_flight reserve": {"facility.passivity.delay": True, "facility.passivity.in_flight": "reserve"}}
 
 
 def run(path: str, over: dict, out: Path) -> tuple[dict, dict]:

@@ -24,11 +24,13 @@ def _run(tmp_path, **over):
 
 @pytest.mark.parametrize("period", [1, 4, 12])
 def test_compensated_facility_bounce_is_the_orbits(tmp_path, period):
-    """c = 0: with the delay's controller the virtual client leaves within 3 % of the truth's
-    e = 1 (the closed form; bounce_1d_sim gives it to 2e-6), the energy the facility created
-    (kinetic energy out minus the truth's) at least 10x smaller than without, the observer's
-    E never below minus the energy in flight ((tau/h + 1) cycles of the peak port power) and
-    back >= -1e-9 at the end."""
+    """c = 0, the delay's controller with its default in_flight: net (docs/passivity.md 2b): the
+    virtual client leaves within 3 % of the truth's e = 1 (the closed form; bounce_1d_sim gives it to
+    2e-6); the energy the facility created (kinetic energy out minus the truth's) at least 10x
+    smaller than without where the loop created any (> 1 mJ, 0.4 % of the 0.25 J), and where it
+    did not (1 ms: the lab loses 0.15 mJ) the controller does not act (but at rounding): nothing is taken
+    that the loop did not make; the observer's E never below minus the energy in flight ((P + 2)
+    cycles of the peak port power) and back to >= -1e-9 at the end."""
     e_truth = an.undelayed_restitution(200.0, 1e4, 0.0)
     off, _ = _run(tmp_path / "off", **{"facility.kuka_period_cycles": period})
     on, tr = _run(tmp_path / "on", **{"facility.kuka_period_cycles": period, "facility.passivity.delay": True})
@@ -36,17 +38,41 @@ def test_compensated_facility_bounce_is_the_orbits(tmp_path, period):
     assert on["energy"]["restitution"] == pytest.approx(e_truth, rel=0.03)
     created_off = off["energy"]["kinetic_energy_out_J"] - KE0 * e_truth ** 2
     created_on = on["energy"]["kinetic_energy_out_J"] - KE0 * e_truth ** 2
-    if period > 1:
+    if created_off > 1e-3:
         assert abs(created_on) * 10 < abs(created_off)
-    else:  # at 1 ms the uncompensated loop creates next to nothing (e = 0.9997); the observer,
-        # which sees the rendering lag and not the lab's cancellations, over-dissipates a little
-        assert abs(created_off) < 1e-3 * KE0 and abs(created_on) < 0.01 * KE0
+    else:  # 1 ms: the uncompensated loop loses a little (e = 0.9997); the net controller leaves it be
+        # (it acts once, at rounding: alpha 2e-16 N s/m, where E + F d is -1e-19 J)
+        assert created_off < 0 and tr["passivity_alpha_x"].max() < 1e-9
+        assert on["energy"]["restitution"] == pytest.approx(off["energy"]["restitution"], abs=1e-12)
     E = tr["port_energy_J"]
     F = np.column_stack([tr[f"bumper_f{a}"] for a in "xyz"])
     v = np.column_stack([tr[f"client_linvel_{a}"] for a in "xyz"])
     in_flight = np.abs(np.einsum("ij,ij->i", F, v)).max() * (period + 2) * 1e-3
     assert E.min() >= -in_flight and E[-1] >= -1e-9
-    assert tr["passivity_alpha_x"].max() > 0 and (tr["passivity_alpha_x"] >= 0).all()
+    if period > 1:
+        assert tr["passivity_alpha_x"].max() > 0
+    assert (tr["passivity_alpha_x"] >= 0).all()
+
+
+@pytest.mark.parametrize("period", [1, 4])
+def test_textbook_controller_pays_the_energy_in_flight_and_over_dissipates(tmp_path, period):
+    """in_flight: none (E driven to 0, the plain time-domain passivity controller): it takes the energy
+    in flight, which the loop gives back, for energy created. At 1 ms it dissipates ~1.9 mJ where
+    the loop made none (-0.15 mJ), about the energy in flight the uncompensated observer shows
+    (E min -1.7 mJ): the cause of the 1 ms cases where the 10x criterion failed."""
+    over = {"facility.kuka_period_cycles": period, "facility.passivity.delay": True}
+    off, tr_off = _run(tmp_path / "off", **{"facility.kuka_period_cycles": period})
+    plain, _ = _run(tmp_path / "plain", **over, **{"facility.passivity.in_flight": "none"})
+    net, _ = _run(tmp_path / "net", **over)
+    e_truth = an.undelayed_restitution(200.0, 1e4, 0.0)
+    ke_truth = KE0 * e_truth ** 2
+    over_plain = ke_truth - plain["energy"]["kinetic_energy_out_J"]
+    over_net = ke_truth - net["energy"]["kinetic_energy_out_J"]
+    created_off = off["energy"]["kinetic_energy_out_J"] - ke_truth
+    dip_off = -tr_off["port_energy_J"].min()
+    # the textbook controller removes about the energy in flight beyond what was made
+    assert over_plain + created_off == pytest.approx(dip_off, rel=0.25)
+    assert over_plain > 5 * max(over_net, 1e-5)
 
 
 def test_observe_false_no_columns_and_observe_default_changes_nothing(tmp_path):
@@ -123,18 +149,18 @@ def test_passive_integrator_records_its_correction_only_when_on(tmp_path):
 
 @pytest.mark.parametrize("period,delay", [(12, 0), (12, 3)])
 def test_in_flight_reserve_keeps_the_port_energy_within_its_derived_bound(tmp_path, period, delay):
-    """facility.passivity.reserve_in_flight (docs/passivity.md section 2b): E >= -B at every step.
+    """facility.passivity.in_flight: reserve (docs/passivity.md section 2b): E >= -B at every step.
 
     B, from the trace, independent of the controller: the residual a first-order reserve
     -F d leaves on a linear spring, k |d|^2 / 2 (d = x_c - x_r, the commanded, not yet rendered
     displacement), plus the one rendered step the observer learns a step late, |F v_r| h.
-    Without the reserve E dips to minus the whole energy in flight (several times B).
+    The plain controller (in_flight: none) dips to minus the whole energy in flight (several times B).
     """
     k = 1e4
     over = {"facility.kuka_period_cycles": period, "facility.kuka_delay_periods": delay,
             "facility.passivity.delay": True, "client.bumper.stiffness_N_per_m": k}
-    s0, tr0 = _run(tmp_path / "plain", **over)
-    s, tr = _run(tmp_path / "reserve", **over, **{"facility.passivity.reserve_in_flight": True})
+    s0, tr0 = _run(tmp_path / "plain", **over, **{"facility.passivity.in_flight": "none"})
+    s, tr = _run(tmp_path / "reserve", **over, **{"facility.passivity.in_flight": "reserve"})
     F = np.stack([tr[f"bumper_f{a}"] for a in "xyz"], 1)
     x_c = np.stack([tr[f"client_pos_{a}"] for a in "xyz"], 1)
     x_r = np.stack([tr[f"lab_client_pos_{a}"] for a in "xyz"], 1)
@@ -150,14 +176,28 @@ def test_in_flight_reserve_keeps_the_port_energy_within_its_derived_bound(tmp_pa
     assert abs(s["energy"]["restitution"] - 1.0) < 5e-3  # still the orbit's (e = 0.999998)
 
 
-def test_delay_damping_on_a_servicer_contact_keeps_the_total_momentum(tmp_path):
-    """contact_push_hil with the delay controller: its damping u on the virtual client is a force
-    between the two virtual bodies, -u on the servicer's base wrench (docs/passivity.md 7b), so the
-    virtual servicer + client's linear momentum stays put (without the reaction it drifted by
-    0.064 N s, 14 % of the 0.45 N s exchanged: the servicer base 6.6 % off the orbit's)."""
-    scn = load_scenario(SCENARIO_DIR / "contact_push_hil.yaml", {"duration_s": 4.0, "facility.passivity.delay": True})
-    s = run_scenario(scn, tmp_path, handle_sigint=False)
-    total = s["momentum"]["total"]
-    assert s["status"] == "ok" and total["peak_exchanged_momentum_Ns"] > 0.3
-    # a step late: the last steps' u (|u| h, ~1e-3 N s here) is still in flight, not a drift
-    assert total["relative_linear_drift"] < 0.01, total
+@pytest.mark.parametrize("name,duration", [("contact_push_hil", 4.0), ("capture_tumbling_hil", 8.0)])
+def test_delay_damping_on_a_servicer_contact_keeps_the_total_momentum(tmp_path, name, duration):
+    """A contact between the two virtual bodies, the delay controller on: its damping is a pair at
+    the servicer's tool point (docs/passivity.md 7c), +u on the client, -u on the servicer's base
+    momentum in the same cycle, so it adds nothing to the total momentum's drift. The total is
+    recomputed from the trace (Pinocchio's centroidal momentum of the recorded servicer, the
+    client's twist: facility.client.metrics). Linear: rounding (1e-12 N s; before the pair, a step
+    late: 1.5e-3 N s; with no reaction 0.064 N s). Angular: what is left is the two F/T sensors'
+    mismatch of action and reaction (tool and mockup compensation, the lab contact's geometry),
+    which the uncompensated run has too: the compensated drift stays within 3x of it and below
+    2e-4 N m s (the capture's first round, damping the client's absolute velocity with its
+    reaction at the tool: 0.5 of 1.83 N m s). The controller did act."""
+    runs = {}
+    for tag, over in (("off", {}), ("on", {"facility.passivity.delay": True})):
+        scn = load_scenario(SCENARIO_DIR / f"{name}.yaml", {"duration_s": duration, **over})
+        s = run_scenario(scn, tmp_path / tag, handle_sigint=False)
+        trace, _ = read_trace(tmp_path / tag)
+        assert s["status"] == "ok"
+        runs[tag] = (s["momentum"]["total"], trace)
+    (off, _), (on, tr) = runs["off"], runs["on"]
+    assert on["peak_exchanged_momentum_Ns"] > 0.3
+    assert max(tr[f"passivity_alpha_{a}"].max() for a in "xyz") > 0
+    assert on["max_linear_drift_Ns"] < 1e-12, on
+    assert on["max_angular_drift_Nms"] < max(3.0 * off["max_angular_drift_Nms"], 1e-6), (on, off)
+    assert on["max_angular_drift_Nms"] < 2e-4
