@@ -280,6 +280,8 @@ def summarize(scn: Scenario, setup, trace: dict, res) -> dict:
         c = scn.client
         summary["energy"] = facility_energy_block(trace, None if c is None else c.mass_kg,
                                                   None if c is None else c.inertia_kgm2)
+    if hasattr(plant, "energy_extra") and isinstance(summary.get("energy"), dict):  # issue 13: the port's bound
+        summary["energy"].update(plant.energy_extra())
     if hasattr(plant, "warnings"):
         summary["mujoco_warnings"] = plant.warnings()
     if scn.faults:

@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["DelayEstimate", "identify_delay", "identify_loop_delay", "expected_loop_delay_s"]
+__all__ = ["DelayEstimate", "identify_delay", "identify_loop_delay", "expected_loop_delay_s", "loop_delay_bound_s"]
 
 
 class DelayEstimate(NamedTuple):
@@ -104,3 +104,16 @@ def expected_loop_delay_s(period_cycles: int, delay_periods: int, interpolate: b
     """The delay the command chain alone gives (module docstring), servo lag not included [s]."""
     P, D = period_cycles, delay_periods
     return ((D + 1) * P if interpolate else D * P + (P - 1) / 2 + 1) * dt_s
+
+
+def loop_delay_bound_s(facility_cfg, dt_s: float) -> float:
+    """An upper bound of the loop's delay from the facility block's parameters [s]: the command
+    chain's (``expected_loop_delay_s``) plus, without interpolation, the servo's largest group delay
+    k_d / k_p = 2 zeta / (2 pi f_bw) (module docstring; 0 with interpolation: the velocity
+    feed-forward cancels it, measured to 0.05 ms in docs/passivity.md section 5)."""
+    c = facility_cfg
+    tau = expected_loop_delay_s(c.kuka_period_cycles, c.kuka_delay_periods, c.kuka_interpolate, dt_s)
+    if not c.kuka_interpolate:
+        sv = c.kuka_servo
+        tau += 2.0 * sv.damping_ratio / (2.0 * np.pi * sv.bandwidth_hz)
+    return tau

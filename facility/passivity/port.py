@@ -50,16 +50,28 @@ def record_beta(virtual, out: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def port_step(E, alpha, u, F, v_mps, lab_pos_m, p_prev, F_prev, v_c, p_r, b, h, alpha_max, v_floor, active):
+def _peaks(peaks, F, v):
+    f = (F[0] * F[0] + F[1] * F[1] + F[2] * F[2]) ** 0.5
+    s = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) ** 0.5
+    if f > peaks[0]:
+        peaks[0] = f
+    if s > peaks[1]:
+        peaks[1] = s
+
+
+@njit(cache=True)
+def port_step(E, alpha, u, F, v_mps, lab_pos_m, p_prev, F_prev, v_c, p_r, b, h, alpha_max, v_floor, active, peaks):
     """``ClientPort.step`` without the in-flight reserve, after the first step, in one compiled call
     (the observer is on by default with a client: it has to cost a few us). The same floating-point
     operations in the same order as the numpy path (v_c = F b + v, P_r = dp (F_prev / h), the
-    observer/controller, F += u), so its results are bit-identical to it. F is updated in place."""
+    observer/controller, F += u), so its results are bit-identical to it. F is updated in place;
+    ``peaks`` (2,) keeps the largest |F| [N] and |v_c| [m/s] (for the port energy's bound)."""
     for i in range(3):
         v_c[i] = F[i] * b + v_mps[i]
         p_r[i] = (lab_pos_m[i] - p_prev[i]) * (F_prev[i] / h)
         p_prev[i] = lab_pos_m[i]
         F_prev[i] = F[i]
+    _peaks(peaks, F, v_c)
     delay_pc_step(E, alpha, u, F, v_c, p_r, b, h, alpha_max, v_floor, active)
     for i in range(3):
         F[i] += u[i]
@@ -70,7 +82,7 @@ IN_FLIGHT_MODES = {"none": 0, "reserve": 1, "net": 2}
 
 @njit(cache=True)
 def pair_port_step(E, alpha, u, wrench, c, v, w, R, inv_I_b, m, p_s, p_s_prev, q_lab, lab_pos, lab_rot, r_b_prev,
-                   F_prev, d_pending, h, alpha_max, v_floor, active, in_flight):
+                   F_prev, d_pending, h, alpha_max, v_floor, active, in_flight, peaks, v_rel):
     """The port of a contact between the two virtual bodies (servicer tool and client), one step, in place.
 
     The port's velocity is the relative one at the servicer's tool point p_s (inertial, the point
@@ -92,6 +104,8 @@ def pair_port_step(E, alpha, u, wrench, c, v, w, R, inv_I_b, m, p_s, p_s_prev, q
             relative displacement (commanded minus rendered) [m] (3,).
         in_flight: 0 E to 0; 1 E to max(-F d, 0) (the reserve); 2 E to -F d (the net: energy in
             flight is neither paid early nor owed; docs/passivity.md section 2b).
+        peaks: the largest |F| [N] and |v_rel| [m/s] so far (updated); v_rel: out, the relative
+            commanded velocity of this step before the controller [m/s] (3,).
     """
     F = wrench[:3]
     r = np.empty(3)
@@ -136,6 +150,7 @@ def pair_port_step(E, alpha, u, wrench, c, v, w, R, inv_I_b, m, p_s, p_s_prev, q
         kk = (k0 * (Iw[0, 0] * k0 + Iw[0, 1] * k1 + Iw[0, 2] * k2) + k1 * (Iw[1, 0] * k0 + Iw[1, 1] * k1 + Iw[1, 2] * k2)
               + k2 * (Iw[2, 0] * k0 + Iw[2, 1] * k1 + Iw[2, 2] * k2))
         vc = v[i] + F[i] * (h / (2.0 * m)) + wr[i] - (p_s[i] - p_s_prev[i]) / h
+        v_rel[i] = vc
         pr = rb[i] * (F_prev[i] / h)
         d_pending[i] += h * vc  # to the relative position this step commands
         shift = 0.0
@@ -153,6 +168,7 @@ def pair_port_step(E, alpha, u, wrench, c, v, w, R, inv_I_b, m, p_s, p_s_prev, q
         E[i] = h * (G - (F[i] + ui) * (vc + b * ui)) + shift
         F_prev[i] = F[i]
         p_s_prev[i] = p_s[i]
+    _peaks(peaks, F, v_rel)
     # the pair: +u on the client at p_s, about its COM with the lever the exact held-force
     # translation needs (the client's c x u integrates to h (c + v h/2) x u over the step)
     for i in range(3):
@@ -195,6 +211,7 @@ class ClientPort:
         self._p_r = np.zeros(3)
         self.pair = None  # bind_pair: (virtual client, lab_pos, lab_rot)
         self.d_pending = np.zeros(3)
+        self.peaks = np.zeros(2)  # largest |F| [N], |v_c| [m/s] at the port (the bound, bound_block)
 
     def bind_pair(self, virtual, lab_pos_m: np.ndarray, lab_rot: np.ndarray) -> None:
         """Make this a port between the two virtual bodies: ``step_pair`` reads the virtual
@@ -215,6 +232,7 @@ class ClientPort:
 
     def reset(self) -> None:
         self.pc.reset()
+        self.peaks[:] = 0.0
         self._F_prev[:] = 0.0
         self._p_prev = None
         if self.pair is not None:
@@ -241,7 +259,8 @@ class ClientPort:
         pc = self.pc
         pair_port_step(pc.energy_J, pc.alpha, pc.force_N, wrench_com_i, vc.pos_m, vc.linvel_mps, vc.angvel_radps,
                        vc.R, inv_I, vc.mass_kg, p_s_m, self._p_s_prev, q_lab_m, lab_pos, lab_rot, self._r_b_prev,
-                       self._F_prev, self.d_pending, self.h, pc.alpha_max, pc.v_floor_mps, pc.active, self.in_flight)
+                       self._F_prev, self.d_pending, self.h, pc.alpha_max, pc.v_floor_mps, pc.active, self.in_flight,
+                       self.peaks, self._v_c)
         self.point_m[:] = p_s_m
 
     def reaction_impulse(self, com_i_m: np.ndarray) -> np.ndarray | None:
@@ -268,10 +287,11 @@ class ClientPort:
         if self.in_flight == 0 and self._p_prev is not None:
             pc = self.pc
             port_step(pc.energy_J, pc.alpha, pc.force_N, F, v_mps, lab_pos_m, self._p_prev, self._F_prev,
-                      self._v_c, self._p_r, self.b, self.h, pc.alpha_max, pc.v_floor_mps, pc.active)
+                      self._v_c, self._p_r, self.b, self.h, pc.alpha_max, pc.v_floor_mps, pc.active, self.peaks)
             return
         np.multiply(F, self.b, out=self._v_c)
         self._v_c += v_mps
+        _peaks(self.peaks, F, self._v_c)
         if self._p_prev is None:
             self._p_prev = lab_pos_m.copy()
             self._p_r[:] = 0.0
@@ -306,6 +326,22 @@ class ClientPort:
             u = self.pc.step(F, self._v_c, self._p_r)
         F += u
 
+    def bound_block(self, loop_delay_s: float) -> dict:
+        """The port energy's bound from the loop's parameters (docs/passivity.md section 2b):
+
+            E(k) >= -B,  B = F_peak v_peak (tau + 2 h)
+
+        F_peak, v_peak the largest force and commanded speed the port saw, tau the loop's delay
+        (``loop_delay_s``: (D + 1) P h, plus the servo's lag bound without interpolation): the
+        displacement commanded and not yet rendered is at most v_peak (tau + h) long (the loop's
+        delay and the step just commanded), its work against the force at most F_peak times that,
+        and the observer learns the rendered power a step late (F_peak v_peak h). It holds for the
+        compensated port while the damping is below its cap and the speed above its floor; the
+        uncompensated port has no bound (E falls by all the energy the loop creates)."""
+        f, v = float(self.peaks[0]), float(self.peaks[1])
+        return {"port_energy_bound_J": f * v * (loop_delay_s + 2.0 * self.h), "port_peak_force_N": f,
+                "port_peak_speed_mps": v, "port_loop_delay_bound_s": float(loop_delay_s)}
+
     def violation(self) -> float | None:
         """The observed energy created [J] if it exceeds the bound, else None."""
         if self.max_emulation_energy_J is None:
@@ -332,7 +368,7 @@ def warm_up() -> None:
     w = np.zeros(6)
     z = np.zeros(3)
     port_step(z.copy(), z.copy(), z.copy(), w[:3], z, z, z.copy(), z.copy(), z.copy(), z.copy(),
-              1e-6, 1e-3, 1.0, 1e-5, 0)
+              1e-6, 1e-3, 1.0, 1e-5, 0, np.zeros(2))
     x = np.zeros(25)
     pair_port_step(z.copy(), z.copy(), z.copy(), w, z, z, z, x[16:25].reshape(3, 3), np.ones(3), 1.0, z,
-                   z.copy(), z, z, np.eye(3), z.copy(), z.copy(), z.copy(), 1e-3, 1.0, 1e-5, 0, 0)
+                   z.copy(), z, z, np.eye(3), z.copy(), z.copy(), z.copy(), 1e-3, 1.0, 1e-5, 0, 0, np.zeros(2), z.copy())

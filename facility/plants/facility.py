@@ -409,6 +409,15 @@ class FacilityPlant(MujocoPlant):
                                                          self._R_il @ self.bumper.normal)
         return out
 
+    def energy_extra(self) -> dict:
+        """The client port's energy bound (facility.passivity.port.ClientPort.bound_block) from the
+        loop's parameters, for the summary's ``energy`` block; {} without a port."""
+        if self._port is None:
+            return {}
+        from facility.passivity.delay_id import loop_delay_bound_s
+
+        return self._port.bound_block(loop_delay_bound_s(self.cfg, self.dt_s))
+
 
 
 def _bumper_channels():
