@@ -56,7 +56,7 @@ def collect(rows: list[dict]) -> list[dict]:
         pts = []
         for n in DELAY_STEPS:
             off = simulate_bounce(MASS_KG, k, c, V0_MPS, H_S, n)
-            on = simulate_bounce(MASS_KG, k, c, V0_MPS, H_S, n, compensate=True)
+            on = simulate_bounce(MASS_KG, k, c, V0_MPS, H_S, n, compensate=True, in_flight="net")
             ke = lambda e: 0.5 * MASS_KG * V0_MPS ** 2 * (e * e - e0 * e0)  # noqa: E731  vs the truth
             pts.append({"delay_steps": n, "tau_s": (n + 0.5) * H_S,
                         "e_closed_form": an.delayed_restitution(MASS_KG, k, c, (n + 0.5) * H_S),
@@ -92,7 +92,69 @@ def collect_facility(rows: list[dict], cells: list[dict]) -> None:
                                  "kinetic_energy_out_J": r.get("energy.kinetic_energy_out_J"),
                                  "port_energy_min_J": r.get("energy.port_energy_min_J"),
                                  "emulation_energy_J": r.get("energy.emulation_energy_J"),
-                                 "peak_force_N": r.get("energy.peak_force_N")})
+                                 "peak_force_N": r.get("energy.peak_force_N"),
+                                 "bound_J": r.get("energy.port_energy_bound_J")})
+
+
+def acceptance(cells: list[dict]) -> dict:
+    """Issue 13's acceptance over the facility's map, printed: for each compensated case whose
+    uncompensated twin (same k, P, D, servo) finished, the restitution within 3 % of the truth, the
+    energy created 10x smaller where the loop created any (> 1 mJ: 0.4 % of the approach's 0.25 J,
+    the threshold below which the off run's figure is the lab's own loss or gain, not the delay's)
+    and not above the off run's where it created none; for every compensated case that finished,
+    E min >= -port_energy_bound_J (docs/passivity.md section 2b); and the unstable off cases."""
+    res = {"e_3pct": [0, 0], "10x": [0, 0], "no_more": [0, 0], "bound": [0, 0], "unstable_off_stable_on": [0, 0]}
+    fails = []
+    for c in cells:
+        ke_t = 0.5 * MASS_KG * V0_MPS ** 2 * (c["e_orbit_truth"] or 0.0) ** 2
+        fac = c.get("facility", [])
+        key = lambda q: (q["period_cycles"], q["delay_periods"], q["bandwidth_hz"])  # noqa: E731
+        offs = {key(q): q for q in fac if not q["passivity"]}
+        for q in fac:
+            if not q["passivity"]:
+                continue
+            tag = f"k={c['k_N_per_m']:g} P={q['period_cycles']} D={q['delay_periods']} bw={q['bandwidth_hz']:g}{' reserve' if q['reserve'] else ''}"
+            ok_on = q["e"] is not None and q["kinetic_energy_out_J"] is not None
+            if ok_on and q["port_energy_min_J"] is not None and q["bound_J"] is not None:
+                res["bound"][1] += 1
+                if q["port_energy_min_J"] >= -q["bound_J"]:
+                    res["bound"][0] += 1
+                else:
+                    fails.append(f"bound: {tag}: E min {q['port_energy_min_J']:.4g} < -{q['bound_J']:.4g} J")
+            off = offs.get(key(q))
+            if off is None or q["reserve"]:
+                continue
+            if off["e"] is None:
+                if off.get("stop") == "energy":
+                    res["unstable_off_stable_on"][1] += 1
+                    res["unstable_off_stable_on"][0] += int(ok_on)
+                    if not ok_on:
+                        fails.append(f"unstable off and on: {tag}: {q.get('stop')}")
+                continue
+            res["e_3pct"][1] += 1
+            if ok_on and abs(q["e"] - c["e_orbit_truth"]) <= 0.03 * c["e_orbit_truth"]:
+                res["e_3pct"][0] += 1
+            else:
+                fails.append(f"e 3 %: {tag}: {q['e']} vs {c['e_orbit_truth']}")
+            made_off = off["kinetic_energy_out_J"] - ke_t
+            made_on = (q["kinetic_energy_out_J"] - ke_t) if ok_on else float("inf")
+            if made_off > 1e-3:
+                res["10x"][1] += 1
+                if abs(made_on) * 10 < made_off:
+                    res["10x"][0] += 1
+                else:
+                    fails.append(f"10x: {tag}: created off {made_off * 1e3:.4g} mJ, on {made_on * 1e3:.4g} mJ")
+            else:
+                res["no_more"][1] += 1
+                if made_on <= max(made_off, 0.0) + 1e-5:
+                    res["no_more"][0] += 1
+                else:
+                    fails.append(f"no more: {tag}: created off {made_off * 1e3:.4g} mJ, on {made_on * 1e3:.4g} mJ")
+    for name, (a, b) in res.items():
+        print(f"acceptance {name}: {a} of {b}")
+    for f in fails:
+        print("  not met:", f)
+    return res
 
 
 def loop_delay_s(q: dict) -> float:
@@ -229,12 +291,16 @@ def main(argv=None) -> int:
                     gen = "-"
                 pk = "-" if q["peak_force_N"] is None else f"{q['peak_force_N']:.1f}"
                 pe = "-" if q["port_energy_min_J"] is None else f"{q['port_energy_min_J'] * 1e3:.3g}"
+                if q["passivity"] and q["bound_J"] is not None:
+                    pe += f" (bound -{q['bound_J'] * 1e3:.3g})"
                 print(f"| {c['k_N_per_m']:.0e} | {c['c_Ns_per_m']:g} | {c['e_orbit_truth']:.6f} | {q['period_cycles']} | "
                       f"{q['delay_periods']} | {q['bandwidth_hz']:g} | {'on+reserve' if q['reserve'] else 'on' if q['passivity'] else 'off'} | "
                       f"{q['run_status'] if q.get('stop') in (None, 'energy') else q['stop']} | {tau} | {e} | {pred} | {gen} | {pe} | {pk} |")
         n_ran = hil.ran + res.ran
         print(f"facility sweeps: {len(hil.rows) + len(res.rows)} cases, {n_ran} run, {hil.reused + res.reused} reused, "
               f"{hil_s:.1f} s ({60.0 * n_ran / hil_s if n_ran else float('nan'):.1f} cases/min)")
+    if hil is not None:
+        acceptance(cells)
     print(f"wrote {out / 'bounce_map.json'} and {args.plot}")
     # The facility's sweep stops its unstable cases on purpose (the energy rule): only the orbit's
     # sweep, and a facility case that failed other than by a safety stop, fail the script.

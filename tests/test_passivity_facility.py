@@ -201,3 +201,31 @@ def test_delay_damping_on_a_servicer_contact_keeps_the_total_momentum(tmp_path, 
     assert on["max_linear_drift_Ns"] < 1e-12, on
     assert on["max_angular_drift_Nms"] < max(3.0 * off["max_angular_drift_Nms"], 1e-6), (on, off)
     assert on["max_angular_drift_Nms"] < 2e-4
+
+
+@pytest.mark.parametrize("period,delay,k,mode", [(1, 0, 1e5, "net"), (12, 0, 1e4, "net"), (4, 1, 1e4, "reserve"),
+                                                 (4, 0, 1e4, "none")])
+def test_port_energy_stays_within_its_bound(tmp_path, period, delay, k, mode):
+    """docs/passivity.md 2b: compensated, E(k) >= -B with B = F_peak v_peak (tau + 2h), tau = (D + 1) P h
+    (interpolation on). B in the summary is recomputed here from its parts and from the trace (the
+    bumper's force, the virtual client's speed: the port's peaks are those, up to the flange
+    sensor's compensation and the commanded half step), and it is not vacuous: with the net
+    controller the dip reaches at least a tenth of it."""
+    over = {"facility.kuka_period_cycles": period, "facility.kuka_delay_periods": delay,
+            "client.bumper.stiffness_N_per_m": k, "facility.passivity.delay": True,
+            "facility.passivity.in_flight": mode}
+    s, tr = _run(tmp_path / "b", **over)
+    en = s["energy"]
+    h = 1e-3
+    tau = (delay + 1) * period * h
+    assert en["port_loop_delay_bound_s"] == pytest.approx(tau, rel=1e-12)
+    assert en["port_energy_bound_J"] == pytest.approx(en["port_peak_force_N"] * en["port_peak_speed_mps"] * (tau + 2 * h),
+                                                      rel=1e-12)
+    F = np.linalg.norm(np.column_stack([tr[f"bumper_f{a}"] for a in "xyz"]), axis=1).max()
+    v = np.linalg.norm(np.column_stack([tr[f"client_linvel_{a}"] for a in "xyz"]), axis=1).max()
+    assert en["port_peak_force_N"] == pytest.approx(F, rel=0.05)
+    assert en["port_peak_speed_mps"] == pytest.approx(v, rel=0.05)
+    E = tr["port_energy_J"]
+    assert E.min() >= -en["port_energy_bound_J"]
+    if mode == "net":  # the net controller lets E dip by the energy in flight (the others pay it early)
+        assert E.min() < -0.1 * en["port_energy_bound_J"]

@@ -49,9 +49,11 @@ class BounceResult(NamedTuple):
 
 
 @njit(cache=True)
-def bounce_loop(m, k, c, v0, h, N, n_steps, compensate, alpha_max, v_floor, out):
+def bounce_loop(m, k, c, v0, h, N, n_steps, compensate, alpha_max, v_floor, out, in_flight=0):
     """The loop of the module docstring; ``out`` (8, n_steps) gets rows F, u, alpha, E, x_v, v_v,
-    W_commanded, W_rendered. Returns the number of steps run (it stops once the body has left)."""
+    W_commanded, W_rendered. Returns the number of steps run (it stops once the body has left).
+    ``in_flight`` 2 (net): E is driven to -F d, d = x_v + h v_c - x_r the displacement commanded and
+    not rendered yet (facility.passivity.port); 0: to 0."""
     x = np.zeros(n_steps + 1)
     v = np.zeros(n_steps + 1)
     x[0] = 0.0
@@ -82,7 +84,10 @@ def bounce_loop(m, k, c, v0, h, N, n_steps, compensate, alpha_max, v_floor, out)
         vr_now = (x1 - x0) / h if N >= 1 else vc[0]
         vr[0] = 0.5 * (F + F_prev) * vr_prev  # P_r of the interval just rendered
         Fa[0] = F
+        shift = -F * (x[i] + h * vc[0] - x0) if in_flight == 2 else 0.0
+        E[0] -= shift
         delay_pc_step(E, al, u, Fa, vc, vr, h / (2.0 * m), h, alpha_max, v_floor, compensate)
+        E[0] += shift
         Fp = F + u[0]
         x[i + 1] = x[i] + v[i] * h + Fp * h * h / (2.0 * m)
         v[i + 1] = v[i] + Fp * h / m
@@ -110,13 +115,16 @@ def bounce_loop(m, k, c, v0, h, N, n_steps, compensate, alpha_max, v_floor, out)
 
 def simulate_bounce(m: float, k: float, c: float, v0_mps: float, dt_s: float, delay_steps: int,
                     compensate: bool = False, alpha_max: float = ALPHA_MAX_NS_PER_M,
-                    v_floor_mps: float = V_FLOOR_MPS, max_time_s: float | None = None) -> BounceResult:
+                    v_floor_mps: float = V_FLOOR_MPS, max_time_s: float | None = None,
+                    in_flight: str = "none") -> BounceResult:
     """Run the sampled delayed bounce (module docstring).
 
     Args:
         m: body mass [kg]. k: bumper stiffness [N/m]. c: bumper damping [N s/m].
         v0_mps: approach speed [m/s] (> 0). dt_s: step h [s]. delay_steps: N.
         compensate: the delay's passivity controller on. alpha_max, v_floor_mps: its limits.
+        in_flight: "none" (E driven to 0, the textbook controller) or "net" (to -F d: only the net
+            energy the loop creates is dissipated; docs/passivity.md section 2b).
         max_time_s: give up after this long (default 20 contact periods).
     """
     if not (m > 0 and k > 0 and c >= 0 and v0_mps > 0 and dt_s > 0 and delay_steps >= 0):
@@ -125,7 +133,7 @@ def simulate_bounce(m: float, k: float, c: float, v0_mps: float, dt_s: float, de
     n = int(np.ceil((max_time_s or 20.0 * T + 4 * delay_steps * dt_s) / dt_s))
     out = np.zeros((8, n))
     steps = bounce_loop(m, k, c, v0_mps, dt_s, int(delay_steps), n, 1 if compensate else 0, alpha_max, v_floor_mps,
-                        out)
+                        out, {"none": 0, "net": 2}[in_flight])
     o = out[:, :steps]
     left = steps < n
     e = float(-o[5, -1] / v0_mps) if left else float("nan")
