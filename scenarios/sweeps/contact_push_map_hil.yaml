@@ -2,7 +2,8 @@
 # smaller grid than bounce_map_hil's): KUKA period (1, 4, 12 ms) x delay (0, 1, 3 periods) x
 # the probe contact's MuJoCo time constant (0.002 s, the default, and 0.02 s: 100x softer,
 # stiffness ~ m_eff / (0.95 tc)^2, MuJoCo's solref with its default impedance 0.95) x the
-# delay's passivity controller off / on: 3 x 3 x 2 x 2 = 36 cases, 15 Hz servo. The observer
+# delay's passivity controller off / on (on: its default in_flight net, docs/passivity.md 2b):
+# 3 x 3 x 2 x 2 = 36 cases, 15 Hz servo. The observer
 # runs in every case (port_energy_J; observe: true changes nothing); no energy rule here: the
 # run's own rules (F/T overload, KUKA limits, emulation error) say whether a case is unstable.
 #
