@@ -184,7 +184,7 @@ def plot(cells: list[dict], path: Path) -> None:
             ax.plot(tau, [p["e_off"] for p in cell["points"]], "o", color=col, mfc="none", ms=6,
                     label="sampled loop, off" if cell["c_Ns_per_m"] == cs[0] else None)
             ax.plot(tau, [p["e_on"] for p in cell["points"]], "x", color=col, ms=7,
-                    label="sampled loop, passivity on" if cell["c_Ns_per_m"] == cs[0] else None)
+                    label="sampled loop, passivity on (in_flight net)" if cell["c_Ns_per_m"] == cs[0] else None)
             for q in cell.get("facility", []):
                 bw = q.get("bandwidth_hz", 15.0)
                 if q["e"] is None or q["tau_plot_s"] is None:  # stopped by a safety rule: drawn at the top
@@ -218,8 +218,8 @@ def plot(cells: list[dict], path: Path) -> None:
             if l_ not in handles:
                 handles[l_] = h_
                 labels.append(l_)
-    fig.suptitle("Delayed bounce: closed form (lines), sampled 1 kHz loop off (o) / on (x), facility off (square) / "
-                 "on (triangle) / on + in-flight reserve (diamond) at tau_id - h, orbit truth (*); open: stopped",
+    fig.suptitle("Delayed bounce: closed form (lines), sampled 1 kHz loop off (o) / on (x), facility off (square) / on, net "
+                 "(triangle) / on, reserve (diamond) at tau_id - h, orbit truth (*); open: stopped",
                  fontsize=10)
     fig.tight_layout(rect=(0, 0.2, 1, 1))
     fig.legend([handles[l_] for l_ in labels], labels, loc="lower center", ncol=5, fontsize=7, frameon=False)
