@@ -123,9 +123,11 @@ def test_the_pairs_work_is_the_energy_the_observer_booked(tmp_path, monkeypatch)
     """contact_push_hil (4 s), the delay controller on: the work the pair actually did on the two
     virtual bodies, u . (displacement of the client's material point at p_s over its step) minus
     u . (the servicer's tool point velocity at the sample, central difference) h, summed over the
-    steps the damper acted, against what the observer booked for it, u . (v_rel + b u) h. They agree
-    to 10 % (measured 0.95 over 9 s, 0.94 on capture_tumbling_hil: the servicer's own mobility,
-    its base answering -u within the step, is not in the controller's b), and both are dissipative."""
+    steps the damper acted, against what the observer booked for it, u . (v_rel + b u) h with the
+    servicer's velocity at the sample as its one-step-late correction makes it. They agree to 10 %
+    (the servicer's own mobility, its base answering -u within the step, is not in the controller's
+    b; the client's point velocity takes the angular velocity of the step's start), and both are
+    dissipative."""
     import facility.passivity.port as port_mod
     from facility.run import run_scenario
     from facility.scenario import load_scenario
@@ -141,14 +143,14 @@ def test_the_pairs_work_is_the_energy_the_observer_booked(tmp_path, monkeypatch)
         b = 0.5 * H * (1.0 / vc.mass_kg + np.array([np.cross(r, e) @ Iw @ np.cross(r, e) for e in np.eye(3)]))
         state = (vc.pos_m.copy(), vc.R.copy(), p_s.copy(), b)
         orig(self, wrench, p_s, q_lab)
-        rec.append((state, self.pc.force_N.copy(), self._v_c.copy()))
+        rec.append((state, self.pc.force_N.copy(), self._v_c.copy(), self._aux[3:6].copy()))
 
     monkeypatch.setattr(port_mod.ClientPort, "step_pair", spy)
     scn = load_scenario(SCENARIO_DIR / "contact_push_hil.yaml", {"duration_s": 4.0, "facility.passivity.delay": True})
     assert run_scenario(scn, tmp_path, handle_sigint=False)["status"] == "ok"
     actual, booked, n = 0.0, 0.0, 0
     for k in range(1, len(rec) - 1):
-        (c0, R0, p0, b), u, v_rel = rec[k]
+        (c0, R0, p0, b), u, v_rel, vs_est = rec[k]
         if not np.any(u):
             continue
         n += 1
@@ -156,7 +158,8 @@ def test_the_pairs_work_is_the_energy_the_observer_booked(tmp_path, monkeypatch)
         p_prev = rec[k - 1][0][2]
         dx_client = c1 + R1 @ (R0.T @ (p0 - c0)) - p0
         actual += u @ dx_client - u @ (p1 - p_prev) / 2.0
-        booked += H * float(u @ (v_rel + b * u))
+        # what the observer booked for u once it knew the servicer's sample velocity (its correction)
+        booked += H * float(u @ (v_rel + b * u + vs_est - (p1 - p_prev) / (2.0 * H)))
     assert n > 100
     assert actual < 0 and booked < 0
     assert actual == pytest.approx(booked, rel=0.10), (actual, booked)

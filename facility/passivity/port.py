@@ -82,7 +82,7 @@ IN_FLIGHT_MODES = {"none": 0, "reserve": 1, "net": 2}
 
 @njit(cache=True)
 def pair_port_step(E, alpha, u, wrench, c, v, w, R, inv_I_b, m, p_s, p_s_prev, q_lab, lab_pos, lab_rot, r_b_prev,
-                   F_prev, d_pending, h, alpha_max, v_floor, active, in_flight, peaks, v_rel):
+                   F_prev, d_pending, h, alpha_max, v_floor, active, in_flight, peaks, v_rel, aux):
     """The port of a contact between the two virtual bodies (servicer tool and client), one step, in place.
 
     The port's velocity is the relative one at the servicer's tool point p_s (inertial, the point
@@ -149,7 +149,19 @@ def pair_port_step(E, alpha, u, wrench, c, v, w, R, inv_I_b, m, p_s, p_s_prev, q
         k2 = (-r[1] if i == 0 else (r[0] if i == 1 else 0.0))
         kk = (k0 * (Iw[0, 0] * k0 + Iw[0, 1] * k1 + Iw[0, 2] * k2) + k1 * (Iw[1, 0] * k0 + Iw[1, 1] * k1 + Iw[1, 2] * k2)
               + k2 * (Iw[2, 0] * k0 + Iw[2, 1] * k1 + Iw[2, 2] * k2))
-        vc = v[i] + F[i] * (h / (2.0 * m)) + wr[i] - (p_s[i] - p_s_prev[i]) / h
+        # The servicer takes its half of the pair as an impulse at the sample (apply_impulse): its
+        # work is at the tool point's velocity at the sample, the mean of the intervals' either side.
+        # Known a step late: booked with an estimate (the interval just ended, extrapolated half a
+        # step), then made exact (this step's interval gives last sample's velocity).
+        vs_act = (p_s[i] - p_s_prev[i]) / h  # over the interval just ended
+        if aux[9] >= 2.0:
+            E[i] += aux[i] * (0.5 * (aux[6 + i] + vs_act) - aux[3 + i]) * h
+            vs_est = 1.5 * vs_act - 0.5 * aux[6 + i]
+        else:
+            vs_est = vs_act
+        aux[6 + i] = vs_act
+        aux[3 + i] = vs_est
+        vc = v[i] + F[i] * (h / (2.0 * m)) + wr[i] - vs_est
         v_rel[i] = vc
         pr = rb[i] * (F_prev[i] / h)
         d_pending[i] += h * vc  # to the relative position this step commands
@@ -166,9 +178,11 @@ def pair_port_step(E, alpha, u, wrench, c, v, w, R, inv_I_b, m, p_s, p_s_prev, q
         alpha[i] = a
         u[i] = ui
         E[i] = h * (G - (F[i] + ui) * (vc + b * ui)) + shift
+        aux[i] = F[i] + ui
         F_prev[i] = F[i]
         p_s_prev[i] = p_s[i]
     _peaks(peaks, F, v_rel)
+    aux[9] += 1.0
     # the pair: +u on the client at p_s, about its COM with the lever the exact held-force
     # translation needs (the client's c x u integrates to h (c + v h/2) x u over the step)
     for i in range(3):
@@ -223,12 +237,13 @@ class ClientPort:
         self.point_m = np.zeros(3)  # the pair's point (the servicer's tool point) of the last step
         self._p_s_now = np.zeros(3)
         self._q_lab_now = np.zeros(3)
+        self._impulse = np.zeros(6)
+        self._aux = np.zeros(10)  # last step's F', its servicer velocity estimate, the interval velocity before
 
     def set_points(self, p_s_m: np.ndarray, q_lab_m: np.ndarray) -> None:
         """The servicer's tool point for this cycle's ``step``: virtual and rendered (lab), inertial [m]."""
         self._p_s_now[:] = p_s_m
         self._q_lab_now[:] = q_lab_m
-        self._impulse = np.zeros(6)
 
     def reset(self) -> None:
         self.pc.reset()
@@ -256,11 +271,12 @@ class ClientPort:
             self._p_s_prev[:] = p_s_m
             self._F_prev[:] = 0.0
             self._r_b_prev[:] = lab_rot.T @ (q_lab_m - lab_pos)
+            self._aux[:] = 0.0
         pc = self.pc
         pair_port_step(pc.energy_J, pc.alpha, pc.force_N, wrench_com_i, vc.pos_m, vc.linvel_mps, vc.angvel_radps,
                        vc.R, inv_I, vc.mass_kg, p_s_m, self._p_s_prev, q_lab_m, lab_pos, lab_rot, self._r_b_prev,
                        self._F_prev, self.d_pending, self.h, pc.alpha_max, pc.v_floor_mps, pc.active, self.in_flight,
-                       self.peaks, self._v_c)
+                       self.peaks, self._v_c, self._aux)
         self.point_m[:] = p_s_m
 
     def reaction_impulse(self, com_i_m: np.ndarray) -> np.ndarray | None:
@@ -371,4 +387,4 @@ def warm_up() -> None:
               1e-6, 1e-3, 1.0, 1e-5, 0, np.zeros(2))
     x = np.zeros(25)
     pair_port_step(z.copy(), z.copy(), z.copy(), w, z, z, z, x[16:25].reshape(3, 3), np.ones(3), 1.0, z,
-                   z.copy(), z, z, np.eye(3), z.copy(), z.copy(), z.copy(), 1e-3, 1.0, 1e-5, 0, 0, np.zeros(2), z.copy())
+                   z.copy(), z, z, np.eye(3), z.copy(), z.copy(), z.copy(), 1e-3, 1.0, 1e-5, 0, 0, np.zeros(2), z.copy(), np.zeros(10))
