@@ -13,7 +13,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from facility.passivity.observer import ALPHA_MAX_NS_PER_M, V_FLOOR_MPS
+from facility.passivity.observer import ALPHA_MAX_NS_PER_M, F_FLOOR_N, V_FLOOR_MPS
 from facility.validation import Strict
 
 __all__ = ["PassivityCfg"]
@@ -26,6 +26,7 @@ class PassivityCfg(Strict):
     delay: bool = Field(False, description="the delay's passivity controller: variable damping on the virtual client that dissipates the energy the loop's delay creates (implies observe)")
     integrator: bool = Field(False, description="the virtual client's passive integrator (facility.client.virtual 'passive': its rotational excess paid back) instead of 'midpoint'")
     alpha_max_Ns_per_m: float = Field(ALPHA_MAX_NS_PER_M, gt=0.0, le=1e7, allow_inf_nan=False, description="cap of the damping [N s/m]; default 2 sqrt(1e5 N/m x 200 kg), the map's stiffest contact critically damped")
+    f_floor_N: float = Field(F_FLOOR_N, ge=0.0, le=100.0, allow_inf_nan=False, description="a contact between the servicer's tool and the client (the two-body port): the controller acts only while the measured contact force is at least this [N] (the port closed: after the bodies separate a force between them would act at a distance); default a plausible F/T sensor resolution. Not used against a bumper")
     v_floor_mps: float = Field(V_FLOOR_MPS, ge=0.0, le=1.0, allow_inf_nan=False, description="no damping below this commanded speed [m/s] (the KUKA's resolution per second)")
     in_flight: Literal["net", "reserve", "none"] = Field("net", description="what the delay's controller does with the energy in flight, F d (d = x_c - x_r, the displacement the virtual client has commanded and the KUKA has not rendered yet): net (default) drives the port's E to -F d, both signs, so it dissipates only the net energy the loop creates; reserve drives E to max(-F d, 0) (pays energy owed to the environment early, keeps E >= -1e-3 J longer, over-dissipates); none drives E to 0 (the textbook controller: pays the energy in flight as if created) (docs/passivity.md section 2b)")
     max_emulation_energy_J: float | None = Field(None, gt=0.0, allow_inf_nan=False, description="safety stop (rule emulation_energy) when the observed energy the loop created exceeds this [J]; null: no rule (needs observe or delay)")

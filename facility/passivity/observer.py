@@ -43,10 +43,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["DelayPassivity", "ConductancePassivity", "damper_axis", "delay_pc_step", "conductance_pc_step", "warm_up"]
+__all__ = ["DelayPassivity", "ConductancePassivity", "damper_axis", "delay_pc_step", "port_peaks", "F_FLOOR_N", "conductance_pc_step", "warm_up"]
 
 ALPHA_MAX_NS_PER_M = 2.0 * (1e5 * 200.0) ** 0.5  # critical damping, k = 1e5 N/m on 200 kg (the map's stiffest)
 V_FLOOR_MPS = 1e-5  # below what the KUKA renders measurably (0.01 mm per s): docs/passivity.md
+# The two-body port's controller acts only while a contact force of at least this is measured [N]:
+# a plausible resolution of a 6-axis F/T sensor of the flange's size (a few hundredths to a tenth
+# of a newton; an engineering value, not a datasheet's). The lab's compensated flange reading
+# without contact is MuJoCo's truth to 4e-13 N (docs/contact.md), so any floor above that would
+# tell contact from none here; 0.1 N is where a real sensor would.
+F_FLOOR_N = 0.1
 
 
 @njit(cache=True)
@@ -104,6 +110,17 @@ def delay_pc_step(E, alpha, u, F, v_c, p_r, b, h, alpha_max, v_floor, active):
         alpha[i] = a
         u[i] = ui
         E[i] = h * (G - (F[i] + ui) * (v_c[i] + b * ui))
+
+
+@njit(cache=True)
+def port_peaks(peaks, F, v):
+    """The largest |F| [N] and |v| [m/s] so far into ``peaks`` (2,) (the port energy's bound)."""
+    f = (F[0] * F[0] + F[1] * F[1] + F[2] * F[2]) ** 0.5
+    s = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) ** 0.5
+    if f > peaks[0]:
+        peaks[0] = f
+    if s > peaks[1]:
+        peaks[1] = s
 
 
 @njit(cache=True)
