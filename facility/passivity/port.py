@@ -12,6 +12,13 @@ integrates the flange wrench mapped to its COM (inertial axes), ``ClientPort.ste
 * the observer/controller (facility.passivity.observer.DelayPassivity) returns the damping
   force u, added to wrench_com_i[:3]; E(k) per axis is kept for the trace and the energy rule.
 
+That is the port against a bumper fixed in inertial space. A contact between the servicer's tool
+and the client is a two-body port (``bind_pair``, facility.passivity.pair): the relative velocity
+at the servicer's tool point, the controller's force an equal and opposite pair there, the
+servicer's half applied by the plant in the same cycle (docs/passivity.md section 7c). Both take
+the ``in_flight`` modes (docs/passivity.md section 2b) and keep the peaks of the port energy's
+bound (``bound_block``).
+
 Trace columns (``PORT_CHANNELS``, only with ``facility.passivity.observe`` or ``delay``):
 ``port_energy_J`` (the port's E summed over its axes), ``passivity_alpha_{x,y,z}`` [N s/m].
 
