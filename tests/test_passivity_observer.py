@@ -109,3 +109,21 @@ def test_bad_construction():
         DelayPassivity(0, H, 0.0)
     with pytest.raises(ValueError, match="ConductancePassivity"):
         ConductancePassivity(1, H, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("k", [1e3, 1e4, 1e5])
+def test_net_controller_restores_the_undelayed_lossless_bounce(k):
+    """The sampled 1-D loop (facility.passivity.loop) with the delay controller in its net mode
+    (E driven to -F d, d the commanded, not yet rendered displacement): a lossless bumper (c = 0)
+    leaves at the undelayed truth e = 1 within 2e-4 at every delay up to 48 cycles, where the
+    loop alone gains up to 4x, and the textbook controller (E to 0) is further from 1 at every
+    delay (it pays the energy in flight as if created: docs/passivity.md 2b)."""
+    from facility.passivity.loop import simulate_bounce
+
+    for n in (0, 1, 4, 12, 48):
+        off = simulate_bounce(200.0, k, 0.0, 0.05, 1e-3, n)
+        net = simulate_bounce(200.0, k, 0.0, 0.05, 1e-3, n, compensate=True, in_flight="net")
+        plain = simulate_bounce(200.0, k, 0.0, 0.05, 1e-3, n, compensate=True)
+        assert off.restitution > 1.0
+        assert abs(net.restitution - 1.0) < 2e-4, (n, net.restitution)
+        assert abs(plain.restitution - 1.0) > abs(net.restitution - 1.0)
