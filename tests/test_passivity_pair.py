@@ -125,9 +125,9 @@ def test_the_pairs_work_is_the_energy_the_observer_booked(tmp_path, monkeypatch)
     u . (the servicer's tool point velocity at the sample, central difference) h, summed over the
     steps the damper acted, against what the observer booked for it, u . (v_rel + b u) h with the
     servicer's velocity at the sample as its one-step-late correction makes it. They agree to 10 %
-    (the servicer's own mobility, its base answering -u within the step, is not in the controller's
-    b; the client's point velocity takes the angular velocity of the step's start), and both are
-    dissipative."""
+    here (measured: 0.9985 over contact_push_hil's 9 s, 0.9987 over capture_tumbling_hil's 14 s;
+    what is left: the client's point velocity takes the angular velocity of the step's start, and
+    the central difference stands for the velocity at the sample), and both are dissipative."""
     import facility.passivity.port as port_mod
     from facility.run import run_scenario
     from facility.scenario import load_scenario
