@@ -271,6 +271,7 @@ def warm_up() -> None:
     z = np.zeros(3)
     port_step(z.copy(), z.copy(), z.copy(), w[:3], z, z, z.copy(), z.copy(), z.copy(), z.copy(),
               1e-6, 1e-3, 1.0, 1e-5, 0, np.zeros(2))
+    _peaks(np.zeros(2), w[:3], z)  # the numpy path (an in_flight mode on a bumper) calls it from Python
     x = np.zeros(25)
     pair_port_step(z.copy(), z.copy(), z.copy(), w, z, z, z, x[16:25].reshape(3, 3), np.ones(3), 1.0, z,
                    z.copy(), z, z, np.eye(3), z.copy(), z.copy(), z.copy(), 1e-3, 1.0, 1e-5, 0, 0, np.zeros(2), z.copy(), np.zeros(10), 0.1)
