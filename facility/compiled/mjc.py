@@ -21,7 +21,8 @@ from functools import lru_cache
 
 import mujoco
 
-__all__ = ["libmujoco", "mj_step_fn", "mju_quat2mat_fn"]
+__all__ = ["libmujoco", "mj_step_fn", "mju_quat2mat_fn", "mj_forward_fn", "mj_object_velocity_fn", "mj_contact_force_fn",
+           "time_view"]
 
 
 @lru_cache(maxsize=1)
@@ -51,3 +52,49 @@ def mju_quat2mat_fn():
     f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
     f.restype = None
     return f
+
+
+# ------------------------------------------------ the contact stages' calls (facility.compiled.contact_kernels)
+@lru_cache(maxsize=1)
+def mj_forward_fn():
+    """``void mj_forward(const mjModel* m, mjData* d)`` (the reference plant's sense with a client)."""
+    f = libmujoco().mj_forward
+    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    f.restype = None
+    return f
+
+
+@lru_cache(maxsize=1)
+def mj_object_velocity_fn():
+    """``void mj_objectVelocity(const mjModel* m, const mjData* d, int objtype, int objid, mjtNum res[6],
+    int flg_local)`` (the bumper's body, the gripper's sites, the handle)."""
+    f = libmujoco().mj_objectVelocity
+    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
+    f.restype = None
+    return f
+
+
+@lru_cache(maxsize=1)
+def mj_contact_force_fn():
+    """``void mj_contactForce(const mjModel* m, const mjData* d, int id, mjtNum result[6])`` (the probe's contact)."""
+    f = libmujoco().mj_contactForce
+    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+    f.restype = None
+    return f
+
+
+def time_view(data) -> "np.ndarray":
+    """mjData.time as a writable (1,) float64 view (the compiled pass reads it as the readable stages read
+    ``data.time``). mjdata.h has ``mjtNum time`` right before ``mjtNum energy[2]``, which the bindings expose
+    as a view; the layout is checked here by writing through the view and reading ``data.time`` back."""
+    import numpy as np
+
+    view = np.ctypeslib.as_array((ctypes.c_double * 1).from_address(data.energy.ctypes.data - 8))
+    t = data.time
+    probe = t + 0.25 if t != 0.25 else 0.5
+    view[0] = probe
+    ok = data.time == probe
+    data.time = t
+    if not ok:
+        raise OSError("mjData.time is not where mjdata.h puts it (before energy) in this MuJoCo build")
+    return view

@@ -53,14 +53,19 @@ def reference_cycle(plant, controller, trajectory, supervisor):
         return f"the {plant.name} plant has no compiled cycle yet"
     if supervisor is None:
         return "no supervisor"
-    for what, present in (("a client", plant.client is not None), ("arm.tool", plant.tool is not None),
-                          ("faults", plant.faults is not None), ("Stribeck friction", plant._friction is not None)):
+    for what, present in (("faults", plant.faults is not None), ("Stribeck friction", plant._friction is not None)):
         if present:
             return f"{what} has no compiled form yet"
     if type(controller) not in (JacobianTransposeController, FeedbackLinearizationController):
         return f"controller {getattr(controller, 'name', type(controller).__name__)!r} is not a built-in law (Python speed)"
-    if type(trajectory) is not MinimumJerkTrajectory:
+    from controllers.relative_trajectory import TargetRelativeTrajectory
+    from facility.compiled.contact import contact_reason
+
+    if type(trajectory) not in (MinimumJerkTrajectory, TargetRelativeTrajectory):
         return f"reference {type(trajectory).__name__} has no compiled form yet"
+    why = contact_reason(plant, trajectory, _replaced)
+    if why is not None:
+        return why
     for obj, names in ((plant, _PLANT_STAGES), (controller, _CONTROLLER_STAGES), (controller.model, ("update",)),
                        (trajectory, ("sample",))):
         name = _replaced(obj, names)
@@ -123,12 +128,23 @@ class ReferenceCycle:
         self.qpos, self.qvel, self.ctrl = d.qpos, d.qvel, d.ctrl
         self.step_fn, self.quat2mat = mj_step_fn(), mju_quat2mat_fn()
         self.m_addr, self.d_addr = m._address, d._address
-        self.traj = pack_trajectory(trajectory)
+        self.relative = hasattr(trajectory, "relative")  # controllers.relative_trajectory.TargetRelativeTrajectory
+        self.traj = pack_trajectory(trajectory.relative if self.relative else trajectory)
         self._zeros_nv = np.zeros(fm.model.nv)
+        self.cycle_us_column = 55 + (14 if lwr.flexible else 0)  # the row's first column after the readable ones
+        self.contact = None  # facility.compiled.contact: a client, arm.tool or a target-relative reference
+        if plant.client is not None or plant.tool is not None or self.relative:
+            from facility.compiled.contact import ContactStages
+
+            self.contact = ContactStages(plant, self.cycle_us_column, self.relative)
+            self.cycle_us_column += self.contact.n_extra
+        self.n_extra = 0 if self.contact is None else self.contact.n_extra
 
     def sense(self) -> None:
         """The first cycle's sensing (later ones are the end of ``actuate_step_into``)."""
         K.sense_into(self.w.ws, self.w.ix, self.qpos, self.qvel, self.ctrl, self.quat2mat)
+        if self.contact is not None:
+            self.contact.sense(self.quat2mat)
 
     def sync(self, row_code: int | None = None) -> None:
         """Copy the workspace back into the readable objects: the plant's Measurement, the
@@ -146,6 +162,8 @@ class ReferenceCycle:
             arr = getattr(fm, name)
             arr[...] = b(blk).reshape(arr.shape)
         fm._Lambda = None
+        if self.contact is not None:
+            self.contact.sync()
         if row_code is not None:
             self.supervisor.info[:] = b(K.B_INFO)
 
@@ -158,6 +176,8 @@ class ReferenceCycle:
         it also writes the perf_counter_ns after the reference sample and after the Pinocchio calls."""
         from controllers.kernels import feedback_linearization_law, jacobian_transpose_law, reduce_free_floating
 
+        if self.contact is not None:
+            return self._make_contact_step(marks)
         ws, ix, blk = self.w.ws, self.w.ix, self.w.block
         pm, pd, fid = self.fm.model, self.fm.data, self.fm.ee_frame_id
         nv, n = pm.nv, self.fm.n
@@ -211,4 +231,67 @@ class ReferenceCycle:
             return finish(ws, ix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_fn, quat2mat, m_addr, d_addr)
 
         step = step_fl if self.fl else step_jt
+        return step
+
+    def _make_contact_step(self, marks):
+        """make_step's per-cycle function with the contact stages (facility.compiled.contact_kernels):
+        the task through ``task_relative_into`` for a target-relative reference, the actuation through
+        ``contact_step_into``, and the Python glue (ContactStages.after) on the cycles that need it."""
+        from controllers.kernels import feedback_linearization_law, jacobian_transpose_law, reduce_free_floating
+        from facility.compiled import contact_kernels as CK
+
+        ws, ix, blk = self.w.ws, self.w.ix, self.w.block
+        cs = self.contact
+        cws, cix = cs.cws, cs.cix
+        pm, pd, fid = self.fm.model, self.fm.data, self.fm.ee_frame_id
+        nv, n = pm.nv, self.fm.n
+        q_pin, v_pin = self.q_pin, self.v_pin
+        M_pin, nle = self.M_pin, self.nle
+        M, X = blk(K.B_M).reshape(nv, nv), blk(K.B_X).reshape(6, n)
+        J_star, H_star, C_star = blk(K.B_JS).reshape(6, n), blk(K.B_HS).reshape(n, n), blk(K.B_CS)
+        L_b, L_s = blk(K.B_LB).reshape(6, 6), blk(K.B_LS).reshape(n, n)
+        ee_twist, err, tau, qd = blk(K.B_EET), blk(K.B_ERR), blk(K.B_TAU), blk(K.B_QD)
+        ref_twist, ref_accel = blk(K.B_RTW), blk(K.B_RACC)
+        kp, kd, dn, m_inv = blk(K.B_KP), blk(K.B_KD), blk(K.B_DN), blk(K.B_MINV)
+        qpos, qvel, ctrl = self.qpos, self.qvel, self.ctrl
+        warn, warn_mask = self.supervisor.warn, self.supervisor.warn_mask
+        step_fn, quat2mat, m_addr, d_addr = self.step_fn, self.quat2mat, self.m_addr, self.d_addr
+        xfrc, xpos, xmat, xipos = cs.xfrc, cs.xpos, cs.xmat, cs.xipos
+        site_xpos, site_xmat, time_v, fwd, objvel = cs.site_xpos, cs.site_xmat, cs.time_v, cs.fwd, cs.objvel
+        traj, relative, fl = self.traj, self.relative, self.fl
+        all_terms, placement, jacobian = pin.computeAllTerms, pin.updateFramePlacement, pin.getFrameJacobian
+        task, task_rel, finish = K.task_into, CK.task_relative_into, CK.contact_step_into
+        zeros_nv = self._zeros_nv
+        fk, acc = pin.forwardKinematics, pin.getFrameClassicalAcceleration
+        data, probe, after = cs.d, cs.probe, cs.after
+        perf = __import__("time").perf_counter_ns
+
+        def step(t_s, row):
+            if marks is not None:
+                marks[0] = perf()
+            all_terms(pm, pd, q_pin, v_pin)
+            H = placement(pm, pd, fid).homogeneous
+            J = jacobian(pm, pd, fid, _LWA)
+            if fl:
+                fk(pm, pd, q_pin, v_pin, zeros_nv)  # J' v (FreeFloatingModel.drift_acceleration)
+                drift = acc(pm, pd, fid, _LWA).vector
+            if marks is not None:
+                marks[1] = perf()
+            reduce_free_floating(M_pin, nle, J, M, X, J_star, H_star, C_star, L_b, L_s)
+            if relative:
+                task_rel(ws, ix, cws, cix, J, H, traj, t_s, site_xpos, site_xmat)
+            else:
+                task(ws, ix, J, H, traj, t_s)
+            if fl:
+                feedback_linearization_law(J_star, L_s, M, nle, J, drift, ee_twist, ref_twist, ref_accel, err,
+                                           kp, kd, m_inv, dn, qd, tau)
+            else:
+                jacobian_transpose_law(J_star, L_s, ee_twist, ref_twist, err, kp, kd, dn, qd, tau)
+            code = finish(ws, ix, cws, cix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_fn, quat2mat, m_addr,
+                          d_addr, xfrc, xpos, xmat, xipos, site_xpos, site_xmat, time_v, fwd, objvel)
+            if code < -1 or (code == -1 and probe and data.ncon):
+                after(code < -1)
+                return -1
+            return code
+
         return step

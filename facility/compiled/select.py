@@ -30,9 +30,10 @@ def compiled_cycle(choice: str, plant, controller, trajectory, supervisor, viewe
     got = reference_cycle(plant, controller, trajectory, supervisor)
     if isinstance(got, str):
         return None, got
-    if not warmed():
+    contact = got.contact is not None  # the contact stages' kernels too (facility.compiled.contact)
+    if not warmed(contact):
         if choice != "compiled":
             return None, ("the compiled cycle's kernels were not in numba's cache yet (first run): they are "
                           "compiling in the background for the next runs")
-        ensure_warm()  # asked for: compiled here, before the clock starts
+        ensure_warm(contact)  # asked for: compiled here, before the clock starts
     return got, ""

@@ -1,0 +1,227 @@
+"""The reference plant's contact stages in compiled form (issue 15): the client, the probe, the bumper,
+the gripper's condition, the handle of a target-relative reference, the tool's columns.
+
+They run around facility.compiled.kernels' cycle (``contact_step_into`` calls its
+``actuate_step_into``) and do what the readable stages of facility/plants/reference.py do,
+on the same numbers in the same order (tests/test_compiled_cycle.py compares the traces bit for bit):
+
+* the row's extra columns (CLIENT_CHANNELS, BUMPER_CHANNELS; or, with ``arm.tool`` and no
+  client, the tool's contact_* / in_contact truth columns, zero without faults);
+* the bumper's wrench held over the step (``Bumper.apply``: the client body's xfrc_applied);
+* after mj_step, ``mj_forward`` of the new state (MuJoCo's RK4 leaves its last stage's
+  kinematics, ReferencePlant.sense) and ``client_sense_into``: the client's state columns,
+  the bumper's next wrench (facility.client.bumper.bumper_wrench_into), the handle's twist,
+  the gripper's capture condition (facility.client.capture.Gripper.update);
+* ``contacts_into``, ClientIO.sample's loop over MuJoCo's contacts: called by the cycle's
+  Python glue only when ``data.ncon`` > 0, with the bindings' views of the contact array
+  (their layout is the bindings' business, not assumed here);
+* ``task_relative_into``: the target-relative reference (controllers/relative_trajectory.py:
+  the relative minimum-jerk sample composed with the handle's pose and twist), the tool's
+  pose and twist and the pose error, as kernels.task_into.
+
+Closing the gripper (freezing the weld's relative pose and flipping ``eq_active``) happens
+once: ``client_sense_into`` returns 1 when the condition holds and the Python glue calls
+the readable ``Gripper.close``.
+
+The state lives in a second workspace beside kernels' one: ``cws`` (float64, blocks CW_*)
+and ``cix`` (int64, slots CX_*), laid out by facility.compiled.reference.contact_workspace.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from controllers.kernels import pose_error_into
+from controllers.relative_trajectory import compose_into
+from facility.client.bumper import bumper_wrench_into
+from facility.compiled import kernels as K
+
+__all__ = ["contact_step_into", "client_sense_into", "contacts_into", "task_relative_into", "CW_SIZE", "CX_SIZE"]
+
+# cix slots
+(CX_NEXTRA, CX_COL0, CX_CLIENT, CX_QA, CX_VA, CX_PROBE, CX_PLATE, CX_TOOLSITE, CX_BUMPER, CX_BODY, CX_GRIPPER,
+ CX_CLOSED, CX_S1, CX_S2, CX_HANDLE, CX_TOOLCOLS, CX_BYTIME, CX_BYDIST, CX_SIZE) = range(19)
+N_CLIENT = 21  # len(facility.client.client_io.CLIENT_CHANNELS): pos 3, quat 4, linvel 3, angvel 3, wrench 6, in_contact, gripper_closed
+N_BUMPER = 7  # len(facility.client.bumper.BUMPER_CHANNELS)
+# cws blocks (offsets; sizes in the comments)
+CW_COLS = 0        # 21: the client's columns of the row (CLIENT_CHANNELS order)
+CW_TOOL = 21       # 7: the tool's contact_* and in_contact (no client)
+CW_FORCE = 28      # 3: ClientIO.force_on_client [N], inertial axes
+CW_IMP = 31        # 3: ClientIO.contact_impulse_Ns
+CW_ROT = 34        # 9: scratch rotation
+CW_F6 = 43         # 6: scratch contact force (contact frame)
+CW_DT = 49         # 1: the step [s]
+CW_PFACE = 50      # 3: the bumper's face point (world)
+CW_NORMAL = 53     # 3: its normal
+CW_RC = 56         # 3: the client's contact point, body frame
+CW_BPAR = 59       # 4: k [N/m], c [N s/m], lead [s], h [s]
+CW_BWRENCH = 63    # 6: Bumper.wrench (world axes, about the COM)
+CW_BPOINT = 69     # 3: Bumper.point
+CW_BSTATE = 72     # 4: Bumper.state
+CW_BVEL = 76       # 6: the body's mj_objectVelocity
+CW_GPAR = 82       # 4: close_at_t_s (NaN: none), max_distance_m, max_speed_mps, after_t_s
+CW_GV1 = 86        # 6: the grasp site's velocity
+CW_GV2 = 92        # 6: the target site's
+CW_HVEL = 98       # 6: the handle site's mj_objectVelocity [w, v]
+CW_RPOS = 104      # 3: the relative reference: position (target axes)
+CW_RROT = 107      # 9: rotation
+CW_RTW = 116       # 6: twist
+CW_RACC = 122      # 6: acceleration
+CW_SIZE = 128
+
+_OBJ_XBODY, _OBJ_SITE = 2, 6  # mujoco.mjtObj.mjOBJ_XBODY, mjOBJ_SITE (checked in tests/test_compiled_cycle.py)
+
+
+@njit(cache=True)
+def client_sense_into(cws, cix, qpos, qvel, xpos, xmat, xipos, site_xpos, site_xmat, time_v, m_addr, d_addr,
+                      objvel, quat2mat):
+    """After mj_forward of the row's state: the client's state columns (ClientIO.record), the
+    contact columns zeroed (ClientIO.sample's start; ``contacts_into`` fills them if MuJoCo has
+    contacts), the bumper's wrench (Bumper.sample), the handle's twist (ReferencePlant.handle_pose)
+    and the gripper's condition (Gripper.update). Returns 1 if the gripper is to close now, else 0."""
+    cols = cws[CW_COLS:CW_COLS + N_CLIENT]
+    qa, va = cix[CX_QA], cix[CX_VA]
+    for i in range(7):
+        cols[i] = qpos[qa + i]
+    for i in range(3):
+        cols[7 + i] = qvel[va + i]
+    rot = cws[CW_ROT:CW_ROT + 9]
+    quat2mat(rot.ctypes.data, qpos[qa + 3:qa + 7].ctypes.data)
+    np.dot(rot.reshape((3, 3)), qvel[va + 3:va + 6], cols[10:13])  # BLAS dgemv, as the readable numpy matmul
+    for i in range(13, 20):
+        cols[i] = 0.0
+    for i in range(3):
+        cws[CW_FORCE + i] = 0.0
+    cols[20] = 1.0 if cix[CX_CLOSED] else 0.0
+    if cix[CX_BUMPER]:
+        b = cix[CX_BODY]
+        vel6 = cws[CW_BVEL:CW_BVEL + 6]
+        objvel(m_addr, d_addr, _OBJ_XBODY, b, vel6.ctypes.data, 0)
+        par = cws[CW_BPAR:CW_BPAR + 4]
+        bumper_wrench_into(xpos[b], xmat[b], xipos[b], vel6, cws[CW_RC:CW_RC + 3], cws[CW_PFACE:CW_PFACE + 3],
+                           cws[CW_NORMAL:CW_NORMAL + 3], par[0], par[1], par[2], par[3],
+                           cws[CW_BWRENCH:CW_BWRENCH + 6], cws[CW_BPOINT:CW_BPOINT + 3], cws[CW_BSTATE:CW_BSTATE + 4])
+    if cix[CX_HANDLE] >= 0:
+        objvel(m_addr, d_addr, _OBJ_SITE, cix[CX_HANDLE], cws[CW_HVEL:CW_HVEL + 6].ctypes.data, 0)
+    due = 0
+    if cix[CX_GRIPPER] and not cix[CX_CLOSED]:
+        t = time_v[0]
+        g = cws[CW_GPAR:CW_GPAR + 4]
+        if cix[CX_BYTIME] and t >= g[0] - 1e-12:
+            due = 1
+        if due == 0 and cix[CX_BYDIST] and t >= g[3] - 1e-12:
+            s1, s2 = cix[CX_S1], cix[CX_S2]
+            v1, v2 = cws[CW_GV1:CW_GV1 + 6], cws[CW_GV2:CW_GV2 + 6]
+            objvel(m_addr, d_addr, _OBJ_SITE, s1, v1.ctypes.data, 0)
+            objvel(m_addr, d_addr, _OBJ_SITE, s2, v2.ctypes.data, 0)
+            dp = site_xpos[s1] - site_xpos[s2]
+            dv = v1[3:6] - v2[3:6]
+            dist = np.sqrt(np.dot(dp, dp))  # np.linalg.norm's 2-norm of a vector: sqrt(x . x)
+            speed = np.sqrt(np.dot(dv, dv))
+            if dist <= g[1] and speed <= g[2]:
+                due = 1
+    return due
+
+
+@njit(cache=True)
+def contacts_into(cws, cix, geom1, geom2, pos, frame, site_xpos, site_xmat, m_addr, d_addr, contact_force):
+    """ClientIO.sample's loop over MuJoCo's ``ncon`` contacts (the bindings' views ``geom1``, ``geom2``,
+    ``pos`` (ncon, 3), ``frame`` (ncon, 9)): the probe-plate wrench on the tool (about the tool site, tool
+    axes) into the client columns, the force on the client (inertial) and its impulse."""
+    probe, plate = cix[CX_PROBE], cix[CX_PLATE]
+    if probe < 0:
+        return
+    ts = cix[CX_TOOLSITE]
+    site_pos = site_xpos[ts]
+    R = site_xmat[ts].reshape((3, 3))
+    cols = cws[CW_COLS:CW_COLS + N_CLIENT]
+    force = cws[CW_FORCE:CW_FORCE + 3]
+    f6 = cws[CW_F6:CW_F6 + 6]
+    f_tool = np.zeros(3)
+    t_tool = np.zeros(3)
+    fr = np.empty((3, 3))
+    on_plate = np.empty(3)
+    for i in range(geom1.shape[0]):
+        if geom1[i] == probe and geom2[i] == plate:
+            sign = 1.0  # MuJoCo: the contact force acts on geom2 along the normal (geom1 -> geom2)
+        elif geom2[i] == probe and geom1[i] == plate:
+            sign = -1.0
+        else:
+            continue
+        cols[19] = 1.0
+        contact_force(m_addr, d_addr, i, f6.ctypes.data)
+        for r in range(3):
+            for c in range(3):
+                fr[r, c] = frame[i, 3 * r + c]
+        f_world = np.dot(fr.T, f6[0:3])  # BLAS, as the readable frame.T @ f
+        for k in range(3):
+            on_plate[k] = sign * f_world[k]
+        for k in range(3):
+            force[k] += on_plate[k]
+        for k in range(3):
+            f_tool[k] -= on_plate[k]
+        a0, a1, a2 = pos[i, 0] - site_pos[0], pos[i, 1] - site_pos[1], pos[i, 2] - site_pos[2]
+        b0, b1, b2 = -on_plate[0], -on_plate[1], -on_plate[2]
+        t_tool[0] += a1 * b2 - a2 * b1  # np.cross's products and differences
+        t_tool[1] += a2 * b0 - a0 * b2
+        t_tool[2] += a0 * b1 - a1 * b0
+    np.dot(R.T, f_tool, cols[13:16])
+    np.dot(R.T, t_tool, cols[16:19])
+    dt = cws[CW_DT]
+    for k in range(3):
+        cws[CW_IMP + k] += force[k] * dt
+
+
+@njit(cache=True)
+def task_relative_into(ws, ix, cws, cix, J, oMf, traj, t_s, site_xpos, site_xmat):
+    """kernels.task_into with a target-relative reference: ``traj`` is the relative trajectory
+    (target axes), composed with the handle's pose and twist (controllers.relative_trajectory.compose_into)."""
+    r_pos, r_rot = cws[CW_RPOS:CW_RPOS + 3], cws[CW_RROT:CW_RROT + 9].reshape((3, 3))
+    r_tw, r_acc = cws[CW_RTW:CW_RTW + 6], cws[CW_RACC:CW_RACC + 6]
+    K.sample_into(traj, t_s, r_pos, r_rot, r_tw, r_acc)
+    h = cix[CX_HANDLE]
+    vel = cws[CW_HVEL:CW_HVEL + 6]
+    ref_pos, ref_rot = K._v(ws, ix, K.B_RPOS, 3), K._m(ws, ix, K.B_RROT, 3, 3)
+    compose_into(site_xpos[h], site_xmat[h].reshape((3, 3)), vel[3:6], vel[0:3], r_pos, r_rot, r_tw, r_acc,
+                 ref_pos, ref_rot, K._v(ws, ix, K.B_RTW, 6), K._v(ws, ix, K.B_RACC, 6))
+    ee_pos, ee_rot = K._v(ws, ix, K.B_EEP, 3), K._m(ws, ix, K.B_EER, 3, 3)
+    for i in range(3):
+        ee_pos[i] = oMf[i, 3]
+        for k in range(3):
+            ee_rot[i, k] = oMf[i, k]
+    np.dot(J, K._v(ws, ix, K.B_VPIN, J.shape[1]), K._v(ws, ix, K.B_EET, 6))
+    pose_error_into(ee_pos, ee_rot, ref_pos, ref_rot, K._v(ws, ix, K.B_ERR, 6))
+
+
+@njit(cache=True)
+def contact_step_into(ws, ix, cws, cix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_fn, quat2mat, m_addr,
+                      d_addr, xfrc, xpos, xmat, xipos, site_xpos, site_xmat, time_v, fwd, objvel):
+    """kernels.actuate_step_into with the contact stages: the extra columns into the row before the
+    check, the bumper's wrench onto the client before the step, after it mj_forward and
+    ``client_sense_into``. Returns the supervisor's code (>= 0: the row failed, nothing stepped),
+    -1 (stepped) or -2 (stepped, and the gripper's condition holds: the caller closes it)."""
+    c = cix[CX_COL0]
+    if cix[CX_CLIENT]:
+        for i in range(N_CLIENT):
+            row[c + i] = cws[CW_COLS + i]
+        if cix[CX_BUMPER]:
+            o = c + N_CLIENT
+            for i in range(3):
+                row[o + i] = cws[CW_BWRENCH + i]
+                row[o + 3 + i] = cws[CW_BPOINT + i]
+            row[o + 6] = cws[CW_BSTATE]
+            b = cix[CX_BODY]
+            for i in range(6):  # Bumper.apply: held over the step. Written before the row's check: if it
+                xfrc[b, i] = cws[CW_BWRENCH + i]  # fails, the controlled stop's first step applies the same wrench
+    elif cix[CX_TOOLCOLS]:
+        for i in range(7):
+            row[c + i] = cws[CW_TOOL + i]
+    code = K.actuate_step_into(ws, ix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_fn, quat2mat, m_addr,
+                               d_addr)
+    if code >= 0 or not cix[CX_CLIENT]:
+        return code
+    fwd(m_addr, d_addr)
+    due = client_sense_into(cws, cix, qpos, qvel, xpos, xmat, xipos, site_xpos, site_xmat, time_v, m_addr, d_addr,
+                            objvel, quat2mat)
+    return -1 - due
