@@ -144,3 +144,82 @@ def test_first_run_on_a_cold_cache_is_readable_and_compiles_in_the_background(mo
     assert s["cycle"]["path"] == "readable" and "background" in s["cycle"]["why_readable"] and spawned == [1]
     s = run_scenario(scn, None, handle_sigint=False, cycle="compiled")  # asked for: compiled in the foreground
     assert s["cycle"] == {"path": "compiled"} and warmup.warmed()
+
+
+# ------------------------------------------------------------------ the contact stages (facility.compiled.contact)
+# Each case runs through the stage it exercises: contact_push_sim's probe touches the plate at 2.67 s (3.2 s: 530
+# rows in contact), bounce_1d_sim's client meets the bumper at ~0.2 s, capture_tumbling_sim's gripper closes at
+# 6.47 s, and the tool alone (hil_jt_tool_push on the orbit's plant, without its fault and Stribeck friction,
+# which have no compiled form) carries its 7 truth columns.
+_CONTACT_CASES = {
+    "contact_push": ("contact_push_sim", {"duration_s": 3.2}),
+    "contact_push_flex_fl": ("contact_push_sim", {"duration_s": 3.2, "arm.joints": "flexible",
+                                                  "controller.type": "feedback_linearization"}),
+    "bounce": ("bounce_1d_sim", {"duration_s": 1.0}),
+    "capture": ("capture_tumbling_sim", {"duration_s": 6.6}),
+    "tool_only": ("hil_jt_tool_push", {"duration_s": 2.5, "plant": "reference", "faults": [],
+                                       "arm.friction.model": "mujoco_frictionloss"}),
+}
+
+
+@pytest.mark.parametrize("case", list(_CONTACT_CASES))
+def test_contact_stages_on_the_compiled_cycle_give_the_readable_trace_bit_for_bit(case, tmp_path):
+    name, upd = _CONTACT_CASES[case]
+    s_r, a = _trace(name, "readable", tmp_path, **upd)
+    s_c, b = _trace(name, "compiled", tmp_path, **upd)
+    assert s_c["cycle"] == {"path": "compiled"} and s_r["status"] == s_c["status"] == "ok"
+    _assert_same(a, b)
+    # the stage did act within the run, so the comparison covers it
+    if case.startswith("contact_push"):
+        assert a["in_contact"].sum() > 100 and np.abs(a["contact_fx"]).max() > 1.0
+    elif case == "bounce":
+        assert np.abs(a["bumper_fx"]).max() > 10.0 and a["client_linvel_x"][-1] > 0.0  # pushed back: it bounced
+    elif case == "capture":
+        assert a["gripper_closed"][-1] == 1.0 and a["gripper_closed"][0] == 0.0
+    else:
+        assert "contact_fx" in a and "client_pos_x" not in a
+    for key in ("contact", "energy"):  # what the summary reads back from the readable objects (impulse, capture)
+        assert s_r.get(key) == s_c.get(key), key
+
+
+def test_a_safety_stop_in_contact_on_the_compiled_cycle_is_the_readable_one(tmp_path):
+    # The tracking error reaches 3.2 mm during the push (3.15 s): a 2 mm bound trips while touching; the controlled stop
+    # (readable stages, from the compiled cycle's state and the client's columns) is recorded like the rest.
+    upd = {"duration_s": 4.0, "safety.max_tracking_error_m": 2e-3}
+    s_r, a = _trace("contact_push_sim", "readable", tmp_path, **upd)
+    s_c, b = _trace("contact_push_sim", "compiled", tmp_path, **upd)
+    assert s_r["status"] == s_c["status"] == "safety_stop" and s_c["cycle"]["path"] == "compiled"
+    assert s_r["safety_stop"] == s_c["safety_stop"] and s_c["safety_stop"]["controlled_stop_rows"] > 0
+    assert a["in_contact"][-1] == 1.0  # stopped while touching
+    _assert_same(a, b)
+    assert s_r["contact"] == s_c["contact"]
+
+
+def test_contact_runs_without_a_compiled_form_fall_back_and_say_why(monkeypatch):
+    # faults stay readable (hil_jt_tool_push on the orbit's plant keeps its ee_wrench push and Stribeck friction)
+    scn = load_scenario(SCENARIO_DIR / "hil_jt_tool_push.yaml",
+                        {"duration_s": 0.01, "plant": "reference", "arm.friction.model": "mujoco_frictionloss",
+                         "faults": [{"type": "ee_wrench", "t_s": 0.005, "duration_s": 0.002, "force_N": [1.0, 0, 0]}]})
+    s = run_scenario(scn, None, handle_sigint=False)
+    assert s["cycle"]["path"] == "readable" and "faults" in s["cycle"]["why_readable"]
+    from facility.client.client_io import ClientIO
+
+    original = ClientIO.sample
+    monkeypatch.setattr(ClientIO, "sample", lambda *a: original(*a))
+    s = run_scenario(load_scenario(SCENARIO_DIR / "contact_push_sim.yaml", {"duration_s": 0.01}), None,
+                     handle_sigint=False)
+    assert s["cycle"]["path"] == "readable" and "ClientIO.sample is not its own" in s["cycle"]["why_readable"]
+
+
+def test_the_contact_kernels_mujoco_constants_and_the_time_view_are_mujocos():
+    from facility.compiled import contact_kernels as CK
+    from facility.client.bumper import BUMPER_CHANNELS
+    from facility.client.client_io import CLIENT_CHANNELS
+    from facility.compiled.mjc import time_view
+
+    assert CK._OBJ_XBODY == int(mujoco.mjtObj.mjOBJ_XBODY) and CK._OBJ_SITE == int(mujoco.mjtObj.mjOBJ_SITE)
+    assert CK.N_CLIENT == len(CLIENT_CHANNELS) and CK.N_BUMPER == len(BUMPER_CHANNELS)
+    plant = _scene("contact_push_sim")
+    view = time_view(plant.data)
+    mujoco.mj_step(plant.model, plant.data)
+    assert view[0] == plant.data.time == plant.model.opt.timestep

@@ -107,6 +107,7 @@ class ContactStages:
                                                nan if g.max_speed_mps is None else g.max_speed_mps, g.after_t_s)
             cws[CK.CW_COLS + 20] = 1.0 if g.closed else 0.0
         self.probe = int(cix[CK.CX_PROBE]) >= 0
+        self.pending, self.due = False, False  # defer / after
         self.m, self.d = m, d
         self.m_addr, self.d_addr = m._address, d._address
         self.fwd, self.objvel, self.contact_force = mj_forward_fn(), mj_object_velocity_fn(), mj_contact_force_fn()
@@ -123,15 +124,25 @@ class ContactStages:
         due = CK.client_sense_into(self.cws, self.cix, d.qpos, d.qvel, self.xpos, self.xmat, self.xipos,
                                    self.site_xpos, self.site_xmat, self.time_v, self.m_addr, self.d_addr,
                                    self.objvel, quat2mat)
-        self.after(due)
+        self.defer(-1 - due)
 
-    def after(self, due: int) -> None:
-        """The Python glue after a sensing: the contacts, when MuJoCo has some; the gripper's closing."""
+    def defer(self, code: int) -> None:
+        """After a sensing that ended with ``code`` (contact_step_into's -1, or -2: the gripper's condition
+        holds): whether the next cycle starts with ``after`` (MuJoCo has contacts, or the gripper closes).
+        Deferred to the start of the cycle the sensing is for, so that the sensing after a run's last step
+        (the compiled pass senses at the end of every step) adds nothing: no contact impulse, no capture."""
+        self.due = code < -1
+        self.pending = self.due or (self.probe and self.d.ncon > 0)
+
+    def after(self) -> None:
+        """At the start of a cycle whose sensing ``defer`` marked (nothing has touched MjData since):
+        the contacts, when MuJoCo has some; the gripper's closing (ReferencePlant.sense's order)."""
+        self.pending = False
         if self.probe and self.d.ncon:
             con = self.d.contact
             CK.contacts_into(self.cws, self.cix, con.geom1, con.geom2, con.pos, con.frame, self.site_xpos,
                              self.site_xmat, self.m_addr, self.d_addr, self.contact_force)
-        if due:
+        if self.due:
             self.gripper.close(self.m, self.d, self.d.time)
             self.cix[CK.CX_CLOSED] = 1
             self.cws[CK.CW_COLS + 20] = 1.0

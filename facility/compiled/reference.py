@@ -263,10 +263,12 @@ class ReferenceCycle:
         task, task_rel, finish = K.task_into, CK.task_relative_into, CK.contact_step_into
         zeros_nv = self._zeros_nv
         fk, acc = pin.forwardKinematics, pin.getFrameClassicalAcceleration
-        data, probe, after = cs.d, cs.probe, cs.after
+        data, probe = cs.d, cs.probe
         perf = __import__("time").perf_counter_ns
 
         def step(t_s, row):
+            if cs.pending:  # this cycle's contacts or the gripper's closing (ContactStages.defer)
+                cs.after()
             if marks is not None:
                 marks[0] = perf()
             all_terms(pm, pd, q_pin, v_pin)
@@ -290,7 +292,7 @@ class ReferenceCycle:
             code = finish(ws, ix, cws, cix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_fn, quat2mat, m_addr,
                           d_addr, xfrc, xpos, xmat, xipos, site_xpos, site_xmat, time_v, fwd, objvel)
             if code < -1 or (code == -1 and probe and data.ncon):
-                after(code < -1)
+                cs.defer(code)
                 return -1
             return code
 
