@@ -61,6 +61,30 @@ def test_after_the_warm_up_a_run_compiles_nothing_and_only_its_own_law_was_compi
     assert after[f"controllers.kernels.{other}"] == []  # the other control law is never compiled
     lab = ["facility.kernels.servo_into", "facility.kernels.solve6", "facility.kernels.momentum_form_advance"]
     assert all(bool(after[k]) == (scn.plant == "facility") for k in lab)
+    contact = [f"facility.compiled.contact_kernels.{k}" for k in ("contact_step_into", "client_sense_into",
+                                                                  "contacts_into", "task_relative_into")]
+    assert not any(after.get(k) for k in contact)  # none of these runs has the compiled contact stages
+
+
+def test_the_compiled_contact_stages_are_warmed_up_only_for_the_runs_that_have_them():
+    """contact_push_sim through its first contact (2.67 s): after the warm-up, nothing compiles in the loop;
+    contacts_into has its two specializations (the bindings' contact views are C-typed for one contact,
+    strided for more), every other kernel one."""
+    from facility.compiled.warmup import uses_contact_stages
+
+    probe = _PROBE.replace('{"duration_s": 0.06}', '{"duration_s": 2.9}')
+    proc = subprocess.run([sys.executable, "-c", probe, str(SCENARIO_DIR / "contact_push_sim.yaml")], cwd=REPO,
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    sigs = json.loads(proc.stdout.strip().splitlines()[-1])
+    before, after = sigs["before"], sigs["after"]
+    grown = {k: v[len(before.get(k, [])):] for k, v in after.items() if len(v) > len(before.get(k, []))}
+    assert not grown, f"compiled inside the run: {grown}"
+    two = "facility.compiled.contact_kernels.contacts_into"
+    assert len(after[two]) == 2 and all(len(v) <= 1 for k, v in after.items() if k != two)
+    assert after["facility.compiled.contact_kernels.contact_step_into"]
+    assert uses_contact_stages(load_scenario(SCENARIO_DIR / "capture_tumbling_sim.yaml"))
+    assert not uses_contact_stages(load_scenario(SCENARIO_DIR / "paper_sim_jt.yaml"))
 
 
 def test_a_cold_cache_is_announced_before_the_compile_starts(monkeypatch):
