@@ -137,8 +137,8 @@ def test_a_patched_stage_keeps_the_run_readable(monkeypatch):
 def test_first_run_on_a_cold_cache_is_readable_and_compiles_in_the_background(monkeypatch):
     spawned = []
     monkeypatch.setattr(warmup, "_STATE", {"warmed": False})
-    monkeypatch.setattr(warmup, "_cache_missing", lambda: True)
-    monkeypatch.setattr(warmup, "_compile_in_background", lambda: spawned.append(1))
+    monkeypatch.setattr(warmup, "_cache_missing", lambda *contact: True)
+    monkeypatch.setattr(warmup, "_compile_in_background", lambda *contact: spawned.append(1))
     scn = load_scenario(SCENARIO_DIR / "paper_sim_jt.yaml", {"duration_s": 0.01})
     s = run_scenario(scn, None, handle_sigint=False)
     assert s["cycle"]["path"] == "readable" and "background" in s["cycle"]["why_readable"] and spawned == [1]
@@ -223,3 +223,25 @@ def test_the_contact_kernels_mujoco_constants_and_the_time_view_are_mujocos():
     view = time_view(plant.data)
     mujoco.mj_step(plant.model, plant.data)
     assert view[0] == plant.data.time == plant.model.opt.timestep
+
+
+@njit(cache=True)
+def _object_velocity(addr, m_addr, d_addr, objtype, objid, res):
+    from facility.compiled.cfunc import call_void
+
+    call_void(addr, m_addr, d_addr, np.int32(objtype), np.int32(objid), res.ctypes.data, np.int32(0))
+
+
+def test_a_c_function_called_by_its_address_is_the_bindings_call():
+    from facility.compiled.cfunc import address_of
+    from facility.compiled.mjc import mj_object_velocity_fn
+
+    plant = _scene("capture_tumbling_sim")
+    m, d = plant.model, plant.data
+    d.qvel[:] = np.random.default_rng(2).normal(0.0, 0.1, m.nv)
+    mujoco.mj_forward(m, d)
+    for objtype, objid in ((mujoco.mjtObj.mjOBJ_SITE, plant._handle_site), (mujoco.mjtObj.mjOBJ_XBODY, plant.client.body)):
+        got, want = np.zeros(6), np.zeros(6)
+        _object_velocity(address_of(mj_object_velocity_fn()), m._address, d._address, int(objtype), objid, got)
+        mujoco.mj_objectVelocity(m, d, objtype, objid, want, 0)
+        assert np.array_equal(got, want) and np.any(want != 0.0)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 
 from facility.compiled import contact_kernels as CK
@@ -110,20 +111,27 @@ class ContactStages:
         self.pending, self.due = False, False  # defer / after
         self.m, self.d = m, d
         self.m_addr, self.d_addr = m._address, d._address
-        self.fwd, self.objvel, self.contact_force = mj_forward_fn(), mj_object_velocity_fn(), mj_contact_force_fn()
+        from facility.compiled.cfunc import address_of
+        from facility.compiled.mjc import mju_quat2mat_fn
+
+        # C functions by address (facility.compiled.cfunc: a ctypes function object as a kernel argument costs
+        # numba's slow dispatch path, ~90 us a call)
+        self.fwd, self.objvel = address_of(mj_forward_fn()), address_of(mj_object_velocity_fn())
+        self.contact_force, self.quat2mat = address_of(mj_contact_force_fn()), address_of(mju_quat2mat_fn())
+        self.cfn = np.array([self.fwd, self.objvel, self.quat2mat], dtype=np.int64)
         self.time_v = time_view(d)
         self.xfrc, self.xpos, self.xmat, self.xipos = d.xfrc_applied, d.xpos, d.xmat, d.xipos
         self.site_xpos, self.site_xmat = d.site_xpos, d.site_xmat
 
-    def sense(self, quat2mat) -> None:
+    def sense(self) -> None:
         """The first cycle's contact sensing (later ones end contact_step_into): mj_forward and client_sense_into."""
         if self.client is None:
             return
-        self.fwd(self.m_addr, self.d_addr)
+        mujoco.mj_forward(self.m, self.d)  # once, before the clock: the bindings' call
         d = self.d
         due = CK.client_sense_into(self.cws, self.cix, d.qpos, d.qvel, self.xpos, self.xmat, self.xipos,
                                    self.site_xpos, self.site_xmat, self.time_v, self.m_addr, self.d_addr,
-                                   self.objvel, quat2mat)
+                                   self.objvel, self.quat2mat)
         self.defer(-1 - due)
 
     def defer(self, code: int) -> None:

@@ -36,6 +36,7 @@ from controllers.kernels import pose_error_into
 from controllers.relative_trajectory import compose_into
 from facility.client.bumper import bumper_wrench_into
 from facility.compiled import kernels as K
+from facility.compiled.cfunc import call_void
 
 __all__ = ["contact_step_into", "client_sense_into", "contacts_into", "task_relative_into", "CW_SIZE", "CX_SIZE"]
 
@@ -79,7 +80,8 @@ def client_sense_into(cws, cix, qpos, qvel, xpos, xmat, xipos, site_xpos, site_x
     """After mj_forward of the row's state: the client's state columns (ClientIO.record), the
     contact columns zeroed (ClientIO.sample's start; ``contacts_into`` fills them if MuJoCo has
     contacts), the bumper's wrench (Bumper.sample), the handle's twist (ReferencePlant.handle_pose)
-    and the gripper's condition (Gripper.update). Returns 1 if the gripper is to close now, else 0."""
+    and the gripper's condition (Gripper.update). Returns 1 if the gripper is to close now, else 0.
+    ``objvel``, ``quat2mat``: the addresses of mj_objectVelocity and mju_quat2Mat (facility.compiled.cfunc)."""
     cols = cws[CW_COLS:CW_COLS + N_CLIENT]
     qa, va = cix[CX_QA], cix[CX_VA]
     for i in range(7):
@@ -87,7 +89,7 @@ def client_sense_into(cws, cix, qpos, qvel, xpos, xmat, xipos, site_xpos, site_x
     for i in range(3):
         cols[7 + i] = qvel[va + i]
     rot = cws[CW_ROT:CW_ROT + 9]
-    quat2mat(rot.ctypes.data, qpos[qa + 3:qa + 7].ctypes.data)
+    call_void(quat2mat, rot.ctypes.data, qpos[qa + 3:qa + 7].ctypes.data)
     np.dot(rot.reshape((3, 3)), qvel[va + 3:va + 6], cols[10:13])  # BLAS dgemv, as the readable numpy matmul
     for i in range(13, 20):
         cols[i] = 0.0
@@ -97,13 +99,14 @@ def client_sense_into(cws, cix, qpos, qvel, xpos, xmat, xipos, site_xpos, site_x
     if cix[CX_BUMPER]:
         b = cix[CX_BODY]
         vel6 = cws[CW_BVEL:CW_BVEL + 6]
-        objvel(m_addr, d_addr, _OBJ_XBODY, b, vel6.ctypes.data, 0)
+        call_void(objvel, m_addr, d_addr, np.int32(_OBJ_XBODY), np.int32(b), vel6.ctypes.data, np.int32(0))
         par = cws[CW_BPAR:CW_BPAR + 4]
         bumper_wrench_into(xpos[b], xmat[b], xipos[b], vel6, cws[CW_RC:CW_RC + 3], cws[CW_PFACE:CW_PFACE + 3],
                            cws[CW_NORMAL:CW_NORMAL + 3], par[0], par[1], par[2], par[3],
                            cws[CW_BWRENCH:CW_BWRENCH + 6], cws[CW_BPOINT:CW_BPOINT + 3], cws[CW_BSTATE:CW_BSTATE + 4])
     if cix[CX_HANDLE] >= 0:
-        objvel(m_addr, d_addr, _OBJ_SITE, cix[CX_HANDLE], cws[CW_HVEL:CW_HVEL + 6].ctypes.data, 0)
+        call_void(objvel, m_addr, d_addr, np.int32(_OBJ_SITE), np.int32(cix[CX_HANDLE]),
+                  cws[CW_HVEL:CW_HVEL + 6].ctypes.data, np.int32(0))
     due = 0
     if cix[CX_GRIPPER] and not cix[CX_CLOSED]:
         t = time_v[0]
@@ -113,8 +116,8 @@ def client_sense_into(cws, cix, qpos, qvel, xpos, xmat, xipos, site_xpos, site_x
         if due == 0 and cix[CX_BYDIST] and t >= g[3] - 1e-12:
             s1, s2 = cix[CX_S1], cix[CX_S2]
             v1, v2 = cws[CW_GV1:CW_GV1 + 6], cws[CW_GV2:CW_GV2 + 6]
-            objvel(m_addr, d_addr, _OBJ_SITE, s1, v1.ctypes.data, 0)
-            objvel(m_addr, d_addr, _OBJ_SITE, s2, v2.ctypes.data, 0)
+            call_void(objvel, m_addr, d_addr, np.int32(_OBJ_SITE), np.int32(s1), v1.ctypes.data, np.int32(0))
+            call_void(objvel, m_addr, d_addr, np.int32(_OBJ_SITE), np.int32(s2), v2.ctypes.data, np.int32(0))
             dp = site_xpos[s1] - site_xpos[s2]
             dv = v1[3:6] - v2[3:6]
             dist = np.sqrt(np.dot(dp, dp))  # np.linalg.norm's 2-norm of a vector: sqrt(x . x)
@@ -128,7 +131,8 @@ def client_sense_into(cws, cix, qpos, qvel, xpos, xmat, xipos, site_xpos, site_x
 def contacts_into(cws, cix, geom1, geom2, pos, frame, site_xpos, site_xmat, m_addr, d_addr, contact_force):
     """ClientIO.sample's loop over MuJoCo's ``ncon`` contacts (the bindings' views ``geom1``, ``geom2``,
     ``pos`` (ncon, 3), ``frame`` (ncon, 9)): the probe-plate wrench on the tool (about the tool site, tool
-    axes) into the client columns, the force on the client (inertial) and its impulse."""
+    axes) into the client columns, the force on the client (inertial) and its impulse. ``contact_force``: the
+    address of mj_contactForce (facility.compiled.cfunc)."""
     probe, plate = cix[CX_PROBE], cix[CX_PLATE]
     if probe < 0:
         return
@@ -150,7 +154,7 @@ def contacts_into(cws, cix, geom1, geom2, pos, frame, site_xpos, site_xmat, m_ad
         else:
             continue
         cols[19] = 1.0
-        contact_force(m_addr, d_addr, i, f6.ctypes.data)
+        call_void(contact_force, m_addr, d_addr, np.int32(i), f6.ctypes.data)
         for r in range(3):
             for c in range(3):
                 fr[r, c] = frame[i, 3 * r + c]
@@ -196,11 +200,12 @@ def task_relative_into(ws, ix, cws, cix, J, oMf, traj, t_s, site_xpos, site_xmat
 
 @njit(cache=True)
 def contact_step_into(ws, ix, cws, cix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_fn, quat2mat, m_addr,
-                      d_addr, xfrc, xpos, xmat, xipos, site_xpos, site_xmat, time_v, fwd, objvel):
+                      d_addr, xfrc, xpos, xmat, xipos, site_xpos, site_xmat, time_v, cfn):
     """kernels.actuate_step_into with the contact stages: the extra columns into the row before the
     check, the bumper's wrench onto the client before the step, after it mj_forward and
     ``client_sense_into``. Returns the supervisor's code (>= 0: the row failed, nothing stepped),
-    -1 (stepped) or -2 (stepped, and the gripper's condition holds: the caller closes it)."""
+    -1 (stepped) or -2 (stepped, and the gripper's condition holds: the caller closes it). ``cfn`` (int64 (3,)):
+    the addresses of mj_forward, mj_objectVelocity and mju_quat2Mat (facility.compiled.cfunc)."""
     c = cix[CX_COL0]
     if cix[CX_CLIENT]:
         for i in range(N_CLIENT):
@@ -221,7 +226,7 @@ def contact_step_into(ws, ix, cws, cix, qpos, qvel, ctrl, row, warn, warn_mask, 
                                d_addr)
     if code >= 0 or not cix[CX_CLIENT]:
         return code
-    fwd(m_addr, d_addr)
+    call_void(cfn[0], m_addr, d_addr)  # mj_forward
     due = client_sense_into(cws, cix, qpos, qvel, xpos, xmat, xipos, site_xpos, site_xmat, time_v, m_addr, d_addr,
-                            objvel, quat2mat)
+                            cfn[1], cfn[2])
     return -1 - due

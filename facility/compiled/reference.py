@@ -144,7 +144,7 @@ class ReferenceCycle:
         """The first cycle's sensing (later ones are the end of ``actuate_step_into``)."""
         K.sense_into(self.w.ws, self.w.ix, self.qpos, self.qvel, self.ctrl, self.quat2mat)
         if self.contact is not None:
-            self.contact.sense(self.quat2mat)
+            self.contact.sense()
 
     def sync(self, row_code: int | None = None) -> None:
         """Copy the workspace back into the readable objects: the plant's Measurement, the
@@ -257,7 +257,7 @@ class ReferenceCycle:
         warn, warn_mask = self.supervisor.warn, self.supervisor.warn_mask
         step_fn, quat2mat, m_addr, d_addr = self.step_fn, self.quat2mat, self.m_addr, self.d_addr
         xfrc, xpos, xmat, xipos = cs.xfrc, cs.xpos, cs.xmat, cs.xipos
-        site_xpos, site_xmat, time_v, fwd, objvel = cs.site_xpos, cs.site_xmat, cs.time_v, cs.fwd, cs.objvel
+        site_xpos, site_xmat, time_v, cfn = cs.site_xpos, cs.site_xmat, cs.time_v, cs.cfn
         traj, relative, fl = self.traj, self.relative, self.fl
         all_terms, placement, jacobian = pin.computeAllTerms, pin.updateFramePlacement, pin.getFrameJacobian
         task, task_rel, finish = K.task_into, CK.task_relative_into, CK.contact_step_into
@@ -290,7 +290,7 @@ class ReferenceCycle:
             else:
                 jacobian_transpose_law(J_star, L_s, ee_twist, ref_twist, err, kp, kd, dn, qd, tau)
             code = finish(ws, ix, cws, cix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_fn, quat2mat, m_addr,
-                          d_addr, xfrc, xpos, xmat, xipos, site_xpos, site_xmat, time_v, fwd, objvel)
+                          d_addr, xfrc, xpos, xmat, xipos, site_xpos, site_xmat, time_v, cfn)
             if code < -1 or (code == -1 and probe and data.ncon):
                 cs.defer(code)
                 return -1

@@ -177,15 +177,20 @@ def warm_up_contact() -> None:
     xmat[:, 0] = xmat[:, 4] = xmat[:, 8] = 1.0
     site_xpos, site_xmat = xpos.copy(), xmat.copy()
     time_v = np.zeros(1)
-    q2m, objvel, fwd = mju_quat2mat_fn(), mj_object_velocity_fn(), mj_forward_fn()
+    from facility.compiled.cfunc import address_of
+
+    q2m = mju_quat2mat_fn()
+    objvel, fwd, q2m_addr = address_of(mj_object_velocity_fn()), address_of(mj_forward_fn()), address_of(q2m)
+    cfn = np.array([fwd, objvel, q2m_addr], dtype=np.int64)
     warn = np.zeros(8, dtype=np.int32)[::2]
     code = CK.contact_step_into(w.ws, w.ix, cws, cix, qpos, qvel, ctrl, np.zeros(ncol), warn,
                                 np.ones(4, dtype=np.bool_), 0.0, mj_step_fn(), q2m, 0, 0, xfrc, xpos, xmat, xpos.copy(),
-                                site_xpos, site_xmat, time_v, fwd, objvel)
+                                site_xpos, site_xmat, time_v, cfn)
     if code != 0:
         raise RuntimeError(f"contact cycle warm-up: expected the dummy row to fail its first bound, got {code}")
-    CK.client_sense_into(cws, cix, qpos, qvel, xpos, xmat, xpos.copy(), site_xpos, site_xmat, time_v, 0, 0, objvel, q2m)
-    cf = mj_contact_force_fn()
+    CK.client_sense_into(cws, cix, qpos, qvel, xpos, xmat, xpos.copy(), site_xpos, site_xmat, time_v, 0, 0, objvel,
+                         q2m_addr)  # only its quat2mat is called, on the dummy qpos
+    cf = address_of(mj_contact_force_fn())
     for n in (1, 2):  # one contact: C-typed views; more: strided (the probe's pair is filtered out by ids here)
         con = np.zeros((n, 40))
         geom = np.full((n, 2), -7, dtype=np.int32)
