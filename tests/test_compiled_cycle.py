@@ -19,6 +19,7 @@ from helpers import SCENARIO_DIR
 from numba import njit
 
 import facility.compiled.warmup as warmup
+from facility.compiled.cfunc import call_void
 from facility.compiled.mjc import mj_step_fn
 from facility.errors import ModelError
 from facility.run import run_scenario
@@ -227,8 +228,6 @@ def test_the_contact_kernels_mujoco_constants_and_the_time_view_are_mujocos():
 
 @njit(cache=True)
 def _object_velocity(addr, m_addr, d_addr, objtype, objid, res):
-    from facility.compiled.cfunc import call_void
-
     call_void(addr, m_addr, d_addr, np.int32(objtype), np.int32(objid), res.ctypes.data, np.int32(0))
 
 
