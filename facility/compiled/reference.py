@@ -3,9 +3,11 @@
 ``reference_cycle(plant, controller, trajectory, supervisor)`` returns a
 ``ReferenceCycle`` when every stage of the run has a compiled form, else the reason it
 has not (the loop then runs the readable stages; the summary's ``cycle`` block says
-which ran and why). Compiled so far: the reference plant without client, tool, faults
-or friction, rigid or flexible joints, the built-in JT and FL laws, the minimum-jerk
-reference, the supervisor. The Pinocchio calls stay Python calls, the readable
+which ran and why). Compiled so far: the reference plant without faults or Stribeck
+friction, rigid or flexible joints, the built-in JT and FL laws, the minimum-jerk
+reference, the supervisor; with ``arm.tool``, a client (its body, the probe's contact,
+the bumper, the gripper) and a target-relative reference through the contact stages
+(facility.compiled.contact). The Pinocchio calls stay Python calls, the readable
 controller's: computeAllTerms, updateFramePlacement, getFrameJacobian (and, for FL,
 forwardKinematics + getFrameClassicalAcceleration for J' v).
 """
