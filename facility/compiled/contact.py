@@ -35,7 +35,9 @@ def contact_reason(plant, trajectory, replaced) -> str | None:
     for obj in (plant.client, plant.bumper, plant.gripper):
         if obj is None:
             continue
-        name = replaced(obj, _STAGES[type(obj).__name__]) if type(obj).__name__ in _STAGES else "?"
+        if type(obj).__name__ not in _STAGES:
+            return f"{type(obj).__name__} is not one of the readable stages' own classes"
+        name = replaced(obj, _STAGES[type(obj).__name__])
         if name is not None:
             return f"{type(obj).__name__}.{name} is not its own (patched or overridden): the readable stages run it"
     if isinstance(trajectory, TargetRelativeTrajectory):
