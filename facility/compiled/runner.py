@@ -28,7 +28,9 @@ def run_compiled_loop(cycle, steps: int, dt_s: float, recorder, clock, stop: Sto
     stop = stop or StopRequest()
     plant, controller, supervisor = cycle.plant, cycle.controller, cycle.supervisor
     flexible = plant.joints == "flexible"
-    c = cycle.cycle_us_column  # after the readable columns and the plant's extra ones
+    # the cycle_us column: after the readable columns and the plant's extra ones (a cycle without extra columns
+    # need not say)
+    c = getattr(cycle, "cycle_us_column", 55 + (14 if flexible else 0))
     stage_ns = np.zeros((steps, len(cycle.stages)), dtype=np.int64) if profile else None
     perf = time.perf_counter_ns
     status, violation, k = "ok", None, 0
@@ -72,7 +74,7 @@ def run_compiled_loop(cycle, steps: int, dt_s: float, recorder, clock, stop: Sto
                 held = _HeldOutput(len(cycle.last_tau))
                 k, violation.stop_note = _controlled_stop(plant, controller, trajectory_sampler(cycle), recorder,
                                                           k, dt_s, cycle.last_tau.copy(), ramp_steps, clock, flexible,
-                                                          cycle.n_extra, held, controller.out)
+                                                          getattr(cycle, "n_extra", 0), held, controller.out)
             else:
                 violation.stop_note = "no controlled stop: the simulated state is not trustworthy"
     except Exception as exc:  # noqa: BLE001 - a fault ends the run, the trace is kept

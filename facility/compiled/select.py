@@ -30,7 +30,7 @@ def compiled_cycle(choice: str, plant, controller, trajectory, supervisor, viewe
     got = reference_cycle(plant, controller, trajectory, supervisor)
     if isinstance(got, str):
         return None, got
-    contact = got.contact is not None  # the contact stages' kernels too (facility.compiled.contact)
+    contact = getattr(got, "contact", None) is not None  # the contact stages' kernels too (facility.compiled.contact)
     if not warmed(contact):
         if choice != "compiled":
             return None, ("the compiled cycle's kernels were not in numba's cache yet (first run): they are "
