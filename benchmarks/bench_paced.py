@@ -54,10 +54,10 @@ def run_one(args, strategy: str) -> None:
     if args.cycle != "readable":
         from facility.compiled import run_compiled_loop
         from facility.compiled.select import compiled_cycle
-        from facility.compiled.warmup import ensure_warm
+        from facility.compiled.warmup import ensure_warm, uses_contact_stages
         from facility.safety.supervisor import Supervisor
 
-        ensure_warm()
+        ensure_warm(uses_contact_stages(scn))  # the contact stages' kernels too, for a run that has them
         sup = Supervisor(scn.safety, plant, trace_columns(plant.joints == "flexible", plant.extra_channels()))
         compiled, why = compiled_cycle(args.cycle, plant, setup.controller, setup.trajectory, sup)
         if compiled is None and args.cycle == "compiled":
