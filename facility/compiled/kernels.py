@@ -27,6 +27,7 @@ from numba import njit
 
 from controllers.kernels import load_servicer_state, min_jerk_segment_into, pose_error_into
 from facility.kernels import record_row_into, torque_loop_into
+from facility.compiled.cfunc import call_void
 from facility.safety.supervisor import check_row
 
 __all__ = ["sense_into", "task_into", "actuate_step_into", "sample_into", "LAW_JT", "LAW_FL"]
@@ -120,7 +121,7 @@ def sense_into(ws, ix, qpos, qvel, ctrl, quat2mat):
         lin[i] = qvel[fv + i]
     for i in range(4):
         quat[i] = qpos[fq + 3 + i]
-    quat2mat(rot9.ctypes.data, quat.ctypes.data)  # MuJoCo's own mju_quat2Mat, as the readable stage
+    call_void(quat2mat, rot9.ctypes.data, quat.ctypes.data)  # MuJoCo's mju_quat2Mat (by address), as the readable
     # Angular velocity (MuJoCo's free joint has it in body axes). np.dot is BLAS's dgemv, as
     # numpy's matmul in the readable stage: a plain loop differs in the last bit (summation order).
     np.dot(rot9.reshape((3, 3)), qvel[fv + 3:fv + 6], ang)
@@ -186,7 +187,7 @@ def actuate_step_into(ws, ix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_
                      _v(ws, ix, B_GGAIN, ng), warn, warn_mask, _v(ws, ix, B_INFO, 4))
     if code >= 0:
         return code
-    step_fn(m_addr, d_addr)
+    call_void(step_fn, m_addr, d_addr)  # mj_step, by its address (facility.compiled.cfunc)
     last = _v(ws, ix, B_LAST, n)
     for i in range(n):
         last[i] = tau[i]

@@ -5,10 +5,10 @@ the same file again with ``ctypes.CDLL`` returns the same loaded library (dlopen
 copy per path), so the functions here act on the very ``mjModel``/``mjData`` the bindings
 hold: ``MjModel._address`` and ``MjData._address`` are those structs' addresses.
 
-A numba kernel takes a function below as an argument (numba types a ctypes function
-object as a first-class function of its argtypes; the kernel's cache stays valid across
-processes because the address is an argument, not a constant baked into the machine
-code). Measured (benchmarks/bench_compiled_step.py): mj_step of the lab called from a
+A numba kernel takes a function below by its address (facility.compiled.cfunc.address_of
+and call_void: passed as a ctypes function object, numba's dispatcher types it afresh on
+every call, ~2-90 us); the kernel's cache stays valid across processes because the
+address is an argument, not a constant baked into the machine code). Measured (benchmarks/bench_compiled_step.py): mj_step of the lab called from a
 compiled loop is bit-identical to ``mujoco.mj_step``; it saves only the bindings' call
 overhead, ~1 us (ratio 1.03-1.05 on the lab and the orbit's scenes, shared machine).
 """

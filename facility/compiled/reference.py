@@ -128,7 +128,10 @@ class ReferenceCycle:
         self.q_pin, self.v_pin = b(K.B_QPIN), b(K.B_VPIN)
         self.M_pin, self.nle = fm.data.M, fm.data.nle  # views Pinocchio writes in place (checked in tests)
         self.qpos, self.qvel, self.ctrl = d.qpos, d.qvel, d.ctrl
-        self.step_fn, self.quat2mat = mj_step_fn(), mju_quat2mat_fn()
+        from facility.compiled.cfunc import address_of
+
+        # by address (facility.compiled.cfunc): a ctypes function object as an argument costs ~2 us of dispatch
+        self.step_fn, self.quat2mat = address_of(mj_step_fn()), address_of(mju_quat2mat_fn())
         self.m_addr, self.d_addr = m._address, d._address
         self.relative = hasattr(trajectory, "relative")  # controllers.relative_trajectory.TargetRelativeTrajectory
         self.traj = pack_trajectory(trajectory.relative if self.relative else trajectory)

@@ -141,11 +141,13 @@ def warm_up(flexible: bool, law: str) -> None:
     J[:, 6:12] = np.eye(6)  # J* of rank 6 on the identity inertia
     traj = np.array([0.0, 1.0, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1])
     warn = np.zeros(8, dtype=np.int32)[::2]
-    q2m = mju_quat2mat_fn()
+    from facility.compiled.cfunc import address_of
+
+    q2m = address_of(mju_quat2mat_fn())
     K.sense_into(w.ws, w.ix, qpos, qvel, ctrl, q2m)
     K.task_into(w.ws, w.ix, J, np.eye(4), traj, 0.0)
     code = K.actuate_step_into(w.ws, w.ix, qpos, qvel, ctrl, np.zeros(ncol), warn, np.ones(4, dtype=np.bool_), 0.0,
-                               mj_step_fn(), q2m, 0, 0)
+                               address_of(mj_step_fn()), q2m, 0, 0)
     if code != 0:
         raise RuntimeError(f"compiled cycle warm-up: expected the dummy row to fail its first bound, got {code}")
 
@@ -179,12 +181,12 @@ def warm_up_contact() -> None:
     time_v = np.zeros(1)
     from facility.compiled.cfunc import address_of
 
-    q2m = mju_quat2mat_fn()
-    objvel, fwd, q2m_addr = address_of(mj_object_velocity_fn()), address_of(mj_forward_fn()), address_of(q2m)
+    q2m_addr = address_of(mju_quat2mat_fn())
+    objvel, fwd = address_of(mj_object_velocity_fn()), address_of(mj_forward_fn())
     cfn = np.array([fwd, objvel, q2m_addr], dtype=np.int64)
     warn = np.zeros(8, dtype=np.int32)[::2]
     code = CK.contact_step_into(w.ws, w.ix, cws, cix, qpos, qvel, ctrl, np.zeros(ncol), warn,
-                                np.ones(4, dtype=np.bool_), 0.0, mj_step_fn(), q2m, 0, 0, xfrc, xpos, xmat, xpos.copy(),
+                                np.ones(4, dtype=np.bool_), 0.0, address_of(mj_step_fn()), q2m_addr, 0, 0, xfrc, xpos, xmat, xpos.copy(),
                                 site_xpos, site_xmat, time_v, cfn)
     if code != 0:
         raise RuntimeError(f"contact cycle warm-up: expected the dummy row to fail its first bound, got {code}")
