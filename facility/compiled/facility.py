@@ -93,6 +93,7 @@ class FacilityCycle:
     stages = ("pinocchio_base_gravity", "compiled_base", "pinocchio_controller", "compiled_law", "kuka_ik",
               "compiled_actuate_step", "viewer")
     n_extra = _N_EXTRA
+    contact = None  # the reference cycle's contact stages (ReferenceCycle.sync reads it); the facility's: not yet
 
     def __init__(self, plant, controller, trajectory, supervisor) -> None:
         from controllers.feedback_linearization import FeedbackLinearizationController

@@ -5,10 +5,10 @@ the same file again with ``ctypes.CDLL`` returns the same loaded library (dlopen
 copy per path), so the functions here act on the very ``mjModel``/``mjData`` the bindings
 hold: ``MjModel._address`` and ``MjData._address`` are those structs' addresses.
 
-A numba kernel takes a function below as an argument (numba types a ctypes function
-object as a first-class function of its argtypes; the kernel's cache stays valid across
-processes because the address is an argument, not a constant baked into the machine
-code). Measured (benchmarks/bench_compiled_step.py): mj_step of the lab called from a
+A numba kernel takes a function below by its address (facility.compiled.cfunc.address_of
+and call_void: passed as a ctypes function object, numba's dispatcher types it afresh on
+every call, ~2-90 us); the kernel's cache stays valid across processes because the
+address is an argument, not a constant baked into the machine code). Measured (benchmarks/bench_compiled_step.py): mj_step of the lab called from a
 compiled loop is bit-identical to ``mujoco.mj_step``; it saves only the bindings' call
 overhead, ~1 us (ratio 1.03-1.05 on the lab and the orbit's scenes, shared machine).
 """
@@ -25,7 +25,8 @@ from numba import types
 from numba.extending import intrinsic
 
 __all__ = ["libmujoco", "mj_step_fn", "mj_forward_fn", "mju_quat2mat_fn", "mju_mat2quat_fn", "mju_rotvecquat_fn",
-           "mj_solvem_fn", "address", "call_2", "call_3", "call_solvem"]
+           "mj_solvem_fn", "mj_object_velocity_fn", "mj_contact_force_fn", "time_view", "address", "call_2", "call_3",
+           "call_solvem"]
 
 
 @lru_cache(maxsize=1)
@@ -59,7 +60,8 @@ def mju_quat2mat_fn():
 
 @lru_cache(maxsize=1)
 def mj_forward_fn():
-    """``void mj_forward(const mjModel* m, mjData* d)`` (the friction's fresh-data case)."""
+    """``void mj_forward(const mjModel* m, mjData* d)`` (the facility's friction on fresh data; the
+    reference plant's sense with a client)."""
     f = libmujoco().mj_forward
     f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
     f.restype = None
@@ -76,10 +78,29 @@ def mj_solvem_fn():
 
 
 @lru_cache(maxsize=1)
+def mj_object_velocity_fn():
+    """``void mj_objectVelocity(const mjModel* m, const mjData* d, int objtype, int objid, mjtNum res[6],
+    int flg_local)`` (the bumper's body, the gripper's sites, the handle)."""
+    f = libmujoco().mj_objectVelocity
+    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
+    f.restype = None
+    return f
+
+
+@lru_cache(maxsize=1)
 def mju_mat2quat_fn():
     """``void mju_mat2Quat(mjtNum quat[4], const mjtNum mat[9])`` (the facility's lab_base_quat columns)."""
     f = libmujoco().mju_mat2Quat
     f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    f.restype = None
+    return f
+
+
+@lru_cache(maxsize=1)
+def mj_contact_force_fn():
+    """``void mj_contactForce(const mjModel* m, const mjData* d, int id, mjtNum result[6])`` (the probe's contact)."""
+    f = libmujoco().mj_contactForce
+    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
     f.restype = None
     return f
 
@@ -147,3 +168,20 @@ def call_solvem(typingctx, fn, m, d, x, y, n):
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+def time_view(data) -> "np.ndarray":
+    """mjData.time as a writable (1,) float64 view (the compiled pass reads it as the readable stages read
+    ``data.time``). mjdata.h has ``mjtNum time`` right before ``mjtNum energy[2]``, which the bindings expose
+    as a view; the layout is checked here by writing through the view and reading ``data.time`` back."""
+    import numpy as np
+
+    view = np.ctypeslib.as_array((ctypes.c_double * 1).from_address(data.energy.ctypes.data - 8))
+    t = data.time
+    probe = t + 0.25 if t != 0.25 else 0.5
+    view[0] = probe
+    ok = data.time == probe
+    data.time = t
+    if not ok:
+        raise OSError("mjData.time is not where mjdata.h puts it (before energy) in this MuJoCo build")
+    return view

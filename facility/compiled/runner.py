@@ -32,7 +32,7 @@ def run_compiled_loop(cycle, steps: int, dt_s: float, recorder, clock, stop: Sto
     plant, controller, supervisor = cycle.plant, cycle.controller, cycle.supervisor
     flexible = plant.joints == "flexible"
     n_extra = getattr(cycle, "n_extra", 0)  # the plant's extra columns the compiled pass writes (facility: 35)
-    c = 55 + (14 if flexible else 0) + n_extra  # the cycle_us column
+    c = 55 + (14 if flexible else 0) + n_extra  # the cycle_us column, after the readable and the extra columns
     stage_ns = np.zeros((steps, len(cycle.stages)), dtype=np.int64) if profile else None
     perf = time.perf_counter_ns
     status, violation, k = "ok", None, 0

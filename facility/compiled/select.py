@@ -37,9 +37,10 @@ def compiled_cycle(choice: str, plant, controller, trajectory, supervisor, viewe
         kind, got = "reference", reference_cycle(plant, controller, trajectory, supervisor)
     if isinstance(got, str):
         return None, got
-    if not warmed(kind):
+    contact = getattr(got, "contact", None) is not None  # the contact stages' kernels too (facility.compiled.contact)
+    if not warmed(kind, contact):
         if choice != "compiled":
             return None, ("the compiled cycle's kernels were not in numba's cache yet (first run): they are "
                           "compiling in the background for the next runs")
-        ensure_warm(kind)  # asked for: compiled here, before the clock starts
+        ensure_warm(kind, contact)  # asked for: compiled here, before the clock starts
     return got, ""
