@@ -29,6 +29,7 @@ import pinocchio as pin
 from controllers.free_floating import ServicerState
 from facility.compiled import facility_kernels as FK
 from facility.compiled import kernels as K
+from facility.compiled.facility_contact import ContactSide, contact_why_not, has_contact_side
 from facility.compiled.layout import Workspace, facility_sizes, pack_trajectory
 from facility.compiled.mjc import address
 from facility.compiled.reference import ReferenceCycle, _CONTROLLER_STAGES, _PLANT_STAGES, _replaced
@@ -48,11 +49,13 @@ def facility_cycle(plant, controller, trajectory, supervisor):
 
     if supervisor is None:
         return "no supervisor"
-    for what, present in (("a client", plant.client is not None), ("arm.tool", plant.tool is not None),
-                          ("faults", plant.faults is not None), ("a bumper", plant.bumper is not None),
-                          ("wrench feedback", plant.wrench_feedback), ("the client port", plant._port is not None)):
-        if present:
-            return f"{what} has no compiled form on the facility yet"
+    if plant.faults is not None:
+        return "faults have no compiled form on the facility yet"
+    contact = has_contact_side(plant)
+    if contact:
+        why = contact_why_not(plant)
+        if why is not None:
+            return why
     if plant.integrator.mode != "momentum":
         return f"the {plant.integrator.mode} form of the virtual base has no compiled form (the momentum form has)"
     fr = plant._friction
@@ -74,7 +77,9 @@ def facility_cycle(plant, controller, trajectory, supervisor):
             return f"{type(obj).__name__}.{name} is not its own (patched or overridden): the readable stages run it"
     if controller.model.n != 7 or controller.model.model.nv != 13 or plant.integrator.model.nv != 13:
         return "the compiled cycle is written for the 7-joint LWR on a free-flying base"
-    if len(plant.extra_channels()) != _N_EXTRA or plant.kuka.cmd.max_extra_delay_periods:
+    if plant.kuka.cmd.max_extra_delay_periods:
+        return "the KUKA command interface's extra delay (a fault) has no compiled form"
+    if not contact and len(plant.extra_channels()) != _N_EXTRA:
         return "the facility's extra channels are not the free-motion ones"
     return FacilityCycle(plant, controller, trajectory, supervisor)
 
@@ -92,13 +97,19 @@ class FacilityCycle:
     path = "compiled"
     stages = ("pinocchio_base_gravity", "compiled_base", "pinocchio_controller", "compiled_law", "kuka_ik",
               "compiled_actuate_step", "viewer")
-    n_extra = _N_EXTRA
+    # With a contact side (facility.compiled.facility_contact) the same marks time other work:
+    # the second stage is the readable base_state (integrator, virtual client, port), the fifth
+    # also the client KUKA's command and the row's contact columns, the sixth also the bumper
+    # and the contact side's sensing.
+    contact_stages = ("pinocchio_gravity", "python_base_state_client", "pinocchio_controller", "compiled_law",
+                      "kuka_ik_client_command_row", "compiled_actuate_step_contact_sense", "viewer")
 
     def __init__(self, plant, controller, trajectory, supervisor) -> None:
         from controllers.feedback_linearization import FeedbackLinearizationController
         from facility.compiled.mjc import mj_forward_fn, mj_solvem_fn, mj_step_fn, mju_mat2quat_fn, mju_rotvecquat_fn
 
         self.plant, self.controller, self.trajectory, self.supervisor = plant, controller, trajectory, supervisor
+        self.n_extra = len(plant.extra_channels())  # the runner's cycle_us column follows them
         self.fm = controller.model
         self.fl = isinstance(controller, FeedbackLinearizationController)
         fr = plant._friction
@@ -115,6 +126,10 @@ class FacilityCycle:
         self._k = 0
         b = self.w.block
         self.state_view = ServicerState(b(K.B_BPOS), b(K.B_BQUAT), b(K.B_BLIN), b(K.B_BANG), b(K.B_Q), b(K.B_QD))
+        self.fx_c0 = 55 + (14 if plant.lwr.flexible else 0)
+        self.contact = ContactSide(plant, self) if has_contact_side(plant) else None
+        if self.contact is not None:
+            self.stages = self.contact_stages
 
     # ------------------------------------------------------------------ set-up
     def _load(self) -> None:
@@ -175,7 +190,8 @@ class FacilityCycle:
         fx[FK.X_QT] = o
         fx[o:o + cmd._cap] = cmd._queue_t
         fx[FK.X_PENDING] = fx[FK.X_REFUSED] = 0
-        fx[FK.X_C0] = 55 + (14 if lwr.flexible else 0)
+        fx[FK.X_C0] = self.fx_c0
+        fx[FK.X_SPLIT] = int(self.contact is not None)
         for slot, fn in self._fns.items():
             fx[slot] = address(fn)
         fx[FK.X_MADDR], fx[FK.X_DADDR] = plant.model._address, plant.data._address
@@ -202,6 +218,8 @@ class FacilityCycle:
         self._load()
         d = self.plant.data
         FK.lab_sense_into(self.w.ws, self.w.ix, self.fx, d.qpos, d.qvel, d.ctrl, d.xpos, d.xmat, d.site_xpos)
+        if self.contact is not None:
+            self.contact.sense_tail()
 
     def _sample0(self) -> None:
         """Sample 0 of the virtual base: the readable integrator's step, copied into ``ws``."""
@@ -221,15 +239,16 @@ class FacilityCycle:
         ReferenceCycle.sync(self, row_code)  # the Measurement, the controller's output and model, the info
         plant, b, fx = self.plant, self.w.block, self.fx
         integ, kuka, cmd = plant.integrator, plant.kuka, plant.kuka.cmd
-        st = integ.state
-        st.base_pos_m[:], st.base_quat_wxyz[:] = b(K.B_BPOS), b(K.B_BQUAT)
-        st.base_lin_vel_mps[:], st.base_ang_vel_radps[:] = b(K.B_BLIN), b(K.B_BANG)
-        st.q_rad[:], st.qd_radps[:] = b(K.B_Q), b(K.B_QD)
-        integ._q_prev[:], integ._qd_prev[:] = b(K.B_Q), b(K.B_QD)
-        integ._vb[:], integ._vb_prev[:], integ._quat_prev[:] = b(FK.F_VB), b(FK.F_VBP), b(FK.F_QUATP)
-        integ._com_b[:], integ._com_i[:] = b(FK.F_COMB), b(FK.F_COMI)
-        integ._k = self._k
-        plant._state = st
+        if self.contact is None:  # with a contact side the readable integrator ran every sample itself
+            st = integ.state
+            st.base_pos_m[:], st.base_quat_wxyz[:] = b(K.B_BPOS), b(K.B_BQUAT)
+            st.base_lin_vel_mps[:], st.base_ang_vel_radps[:] = b(K.B_BLIN), b(K.B_BANG)
+            st.q_rad[:], st.qd_radps[:] = b(K.B_Q), b(K.B_QD)
+            integ._q_prev[:], integ._qd_prev[:] = b(K.B_Q), b(K.B_QD)
+            integ._vb[:], integ._vb_prev[:], integ._quat_prev[:] = b(FK.F_VB), b(FK.F_VBP), b(FK.F_QUATP)
+            integ._com_b[:], integ._com_i[:] = b(FK.F_COMB), b(FK.F_COMI)
+            integ._k = self._k
+            plant._state = st
         plant._tau_d[:], plant._lab_pos[:] = b(FK.F_TAUD), b(FK.F_LABPOS)
         plant._lab_rot[:] = b(FK.F_LABROT).reshape(3, 3)
         kuka.q[:], kuka.qd[:], kuka.q_cmd[:] = b(FK.F_KQ), b(FK.F_KQD), b(FK.F_KQC)
@@ -290,16 +309,26 @@ class FacilityCycle:
         fl = self.fl
         perf = time.perf_counter_ns
         cyc = self
+        contact = self.contact
+        if contact is not None:
+            c_base, c_command, c_record = contact.base_state, contact.command, contact.record_tail
+            c_before, c_sense, c_step = contact.before_step, contact.sense_tail, FK.lab_step_into
+        A_unused = np.zeros((6, nv))  # base_into's map when it only loads Pinocchio's (q, v)
 
         def step(t_s, row):
             k = cyc._k
-            A = centroidal(im, idata, iq)
+            if contact is None:
+                A = centroidal(im, idata, iq)
             g = gravity(q, R_lab_base) if gravity is not None else no_gravity
             if marks is not None:
                 marks[0] = perf()
-            if k == 0:
-                cyc._sample0()
-            base(ws, ix, fx, A, com0, k > 0)
+            if contact is not None:  # the readable base_state (its own centroidal map), then (q, v)
+                c_base(t_s)
+                base(ws, ix, fx, A_unused, com0, False)
+            else:
+                if k == 0:
+                    cyc._sample0()
+                base(ws, ix, fx, A, com0, k > 0)
             if marks is not None:
                 marks[1] = perf()
             all_terms(pm, pd, q_pin, v_pin)
@@ -326,10 +355,18 @@ class FacilityCycle:
                 except SafetyStop as exc:  # the KUKA cannot follow: recorded, then a controlled stop
                     cyc.refused = exc
                     fx[FK.X_REFUSED] = 1
+            if contact is not None:
+                if not fx[FK.X_REFUSED]:  # the readable command stops at the servicer's refusal
+                    c_command(k)
+                c_record(row)
             if marks is not None:
                 marks[4] = perf()
             code = finish(ws, ix, fx, qpos, qvel, ctrl, bias, passive, qM, applied, xpos, xmat, site_xpos, g, row,
                           warn, warn_mask, t_s, k)
+            if contact is not None and code < 0 and cyc.refused is None:
+                c_before()
+                c_step(ws, ix, fx, qpos, qvel, ctrl, bias, passive, qM, applied, xpos, xmat, site_xpos)
+                c_sense()
             cyc._k = k + 1
             return code
 

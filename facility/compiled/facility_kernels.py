@@ -38,7 +38,7 @@ from facility.friction import _friction_into
 from facility.kernels import momentum_form_advance, pose_chain_into, record_row_into, servo_into, torque_loop_into
 from facility.safety.supervisor import check_row
 
-__all__ = ["lab_sense_into", "base_into", "lab_actuate_step_into", "N_FACILITY_BLOCKS"]
+__all__ = ["lab_sense_into", "base_into", "lab_actuate_step_into", "lab_step_into", "N_FACILITY_BLOCKS"]
 
 # Float blocks after the reference cycle's 44 (layout.facility_sizes gives their sizes)
 (F_KQ, F_KQD, F_KQC, F_FLANGE, F_LABPOS, F_LABROT, F_TAUD,
@@ -54,10 +54,13 @@ S_DT, S_MASS, S_HASH, S_KDT, S_INVRAMP, S_FDT = range(6)
 # fx slots: address tables (offsets into fx), ids, flags, the command interface's integer state
 (X_KQ, X_KV, X_KACT, X_LBODY, X_FSITE, X_GRAV, X_FRIC, X_FDIAG, X_NF, X_FDOF, X_FACT, X_FMADR,
  X_PERIOD, X_DELAYC, X_INTERP, X_CAP, X_HEAD, X_COUNT, X_TLAST, X_HASLAST, X_PENDING, X_REFUSED, X_QT,
- X_C0, X_STEP, X_FORWARD, X_MAT2QUAT, X_ROTVEC, X_MADDR, X_DADDR, X_SOLVEM, X_NV) = range(32)
+ X_C0, X_STEP, X_FORWARD, X_MAT2QUAT, X_ROTVEC, X_MADDR, X_DADDR, X_SOLVEM, X_NV, X_SPLIT) = range(33)
 # X_STEP..X_ROTVEC, X_SOLVEM: the C addresses of mj_step, mj_forward, mju_mat2Quat, mju_rotVecQuat, mj_solveM
 # (facility.compiled.mjc.address; called through mjc.call_2 / call_3), X_MADDR/X_DADDR: mjModel*, mjData*
-X_TABLES = 32  # (>= the slots above) where the address tables and the queue's delivery cycles start
+# X_SPLIT: 1 when the contact side's Python stages run between the check and the step (a client, a tool,
+# a bumper: facility.compiled.facility's contact mode), so lab_actuate_step_into returns after the check
+# and ``lab_step_into`` steps
+X_TABLES = 33  # (>= the slots above) where the address tables and the queue's delivery cycles start
 if X_NV >= X_TABLES:  # the slots would overlap the tables
     raise ImportError("facility_kernels: X_TABLES must follow the last fx slot")
 
@@ -272,8 +275,18 @@ def lab_actuate_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive,
     groups = ix[og:og + 4 * ng].reshape((ng, 4))
     code = check_row(row, _v(ws, ix, B_LO, ncol), _v(ws, ix, B_HI, ncol), groups, _v(ws, ix, B_GLIM, ng),
                      _v(ws, ix, B_GGAIN, ng), warn, warn_mask, _v(ws, ix, B_INFO, 4))
-    if code >= 0 or fx[X_REFUSED]:
+    if code >= 0 or fx[X_REFUSED] or fx[X_SPLIT]:
         return code
+    lab_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive, qM, qfrc_applied, xpos, xmat, site_xpos)
+    return code
+
+
+@njit(cache=True)
+def lab_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive, qM, qfrc_applied, xpos, xmat, site_xpos):
+    """The physics step of a row that passed (FacilityPlant.step without faults and bumper): the
+    Stribeck friction, mj_step, the applied torques kept (B_LAST), the next cycle's sensing."""
+    n = 7
+    tau = _v(ws, ix, B_TAU, n)
     if fx[X_FRIC]:  # facility.friction.StribeckFriction.apply
         nf = fx[X_NF]
         madr = fx[fx[X_FMADR]:fx[X_FMADR] + nf]
@@ -297,4 +310,3 @@ def lab_actuate_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive,
     for i in range(n):
         last[i] = tau[i]
     lab_sense_into(ws, ix, fx, qpos, qvel, ctrl, xpos, xmat, site_xpos)
-    return code

@@ -51,7 +51,8 @@ def dispatchers(kind: str = "reference") -> list:
     if kind == "facility":
         from facility.compiled import facility_kernels as FK
 
-        return [FK.lab_sense_into, FK.base_into, FK.lab_actuate_step_into, K.task_into, K.sample_into]
+        return [FK.lab_sense_into, FK.base_into, FK.lab_actuate_step_into, FK.lab_step_into, K.task_into,
+                K.sample_into]
     return [K.sense_into, K.task_into, K.actuate_step_into, K.sample_into]
 
 
@@ -175,8 +176,9 @@ def warm_up_facility() -> None:
     w.block(K.B_HI)[:] = np.inf
     w.block(K.B_LIM)[:] = 1.0
     fx = np.zeros(64, dtype=np.int64)
-    for slot, o in ((FK.X_KQ, 32), (FK.X_KV, 38), (FK.X_KACT, 44), (FK.X_FDOF, 50), (FK.X_FACT, 50),
-                    (FK.X_FMADR, 50), (FK.X_QT, 57)):
+    o0 = FK.X_TABLES
+    for slot, o in ((FK.X_KQ, o0), (FK.X_KV, o0 + 6), (FK.X_KACT, o0 + 12), (FK.X_FDOF, o0 + 18),
+                    (FK.X_FACT, o0 + 18), (FK.X_FMADR, o0 + 18), (FK.X_QT, o0 + 25)):
         fx[slot] = o
     fx[FK.X_CAP], fx[FK.X_PERIOD], fx[FK.X_C0], fx[FK.X_NF] = 1, 1, 55, 7
     fx[FK.X_ROTVEC], fx[FK.X_MAT2QUAT] = address(mju_rotvecquat_fn()), address(mju_mat2quat_fn())  # both run here
@@ -196,3 +198,8 @@ def warm_up_facility() -> None:
                                     np.ones(4, dtype=np.bool_), 0.0, 0)
     if code != 0:
         raise RuntimeError(f"facility compiled cycle warm-up: expected the dummy row to fail its first bound, got {code}")
+    # The contact mode's step (mj_step on these dummy arrays would need a real model): typed, not run.
+    import numba
+
+    FK.lab_step_into.compile(tuple(numba.typeof(a) for a in (
+        w.ws, w.ix, fx, qpos, qvel, ctrl, np.zeros(nv), np.zeros(nv), np.ones(nv), np.zeros(nv), xpos, xmat, site)))
