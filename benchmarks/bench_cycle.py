@@ -137,7 +137,11 @@ def main() -> int:
                 runs[(name, c)].append(bench(_path(name), args.seconds, args.viewer, c))
     for name in names:
         for c in cycles:
-            _report(name, c, runs[(name, c)], args.seconds)
+            paths = [r["summary"].get("cycle", {"path": "readable"})["path"] for r in runs[(name, c)]]
+            for p in dict.fromkeys(paths):  # a cold cache: auto's first runs readable, the later compiled
+                if len(set(paths)) > 1:
+                    print(f"  ({name} --cycle {c}: {paths.count(p)} of {len(paths)} runs took the {p} cycle)")
+                _report(name, c, [r for r, q in zip(runs[(name, c)], paths) if q == p], args.seconds)
         if len(cycles) == 2:
             a, b = (float(np.median([_median_cycle(r) for r in runs[(name, c)]])) for c in cycles)
             path = runs[(name, "auto")][0]["summary"].get("cycle", {"path": "readable"})["path"]
