@@ -98,7 +98,7 @@ def test_a_kuka_ik_stop_on_the_compiled_facility_is_the_readable_one(monkeypatch
 
 @pytest.mark.parametrize("name, update, why", [
     ("hil_jt_sensor_faults", {}, "faults"),
-    ("contact_push_hil", {}, "a client"),
+    ("contact_push_hil", {"faults": [{"type": "torque_sensor_noise", "std_Nm": 0.05}]}, "faults"),
     ("paper_hil_jt", {"facility.base_integrator": "acceleration"}, "acceleration form"),
 ])
 def test_facility_runs_without_a_compiled_form_fall_back_and_say_why(name, update, why):

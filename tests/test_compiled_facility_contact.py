@@ -1,0 +1,90 @@
+"""The facility's compiled cycle with its contact side (facility/compiled/facility_contact.py, issue 15).
+
+* contact_push_hil (client KUKA, wrist and flange F/T sensors, wrench feedback, the client
+  port's observer) and bounce_1d_hil (the bumper) through the compiled cycle give the
+  readable stages' trace bit for bit, through the first contact (every column but cycle_us).
+* The passivity controller (facility.passivity.delay: true) too.
+* Safety stops in contact, with their controlled stops, are the readable ones: a row rule
+  (safety.max_contact_force_N on the compensated wrist wrench) and the energy rule
+  (a SafetyStop raised by a Python stage after the servicer's servo ran).
+* Runs with a contact stage that has no compiled form fall back and say why.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import SCENARIO_DIR
+from test_compiled_facility import _both
+
+import facility.compiled.warmup as warmup
+from facility.errors import ModelError
+from facility.run import run_scenario
+from facility.scenario import load_scenario
+
+# contact_push_hil: the probe first touches the client's plate at ~3.03 s (contact_push_sim's trajectory).
+_PUSH_S = 3.5
+
+
+def _first(trace: dict, column: str) -> float:
+    on = np.nonzero(trace[column] > 0.5)[0]
+    assert len(on), f"no {column} in the run"
+    return float(trace["t_s"][on[0]])
+
+
+def test_contact_push_on_the_compiled_facility_gives_the_readable_trace_bit_for_bit(tmp_path):
+    s_r, a, s_c, b = _both("contact_push_hil", tmp_path, duration_s=_PUSH_S)
+    assert s_r["status"] == s_c["status"] == "ok"
+    assert _first(a, "in_contact") < _PUSH_S - 0.2  # the push is in the run, with some cycles of contact
+    assert np.max(np.abs(a["ft_client_comp_fx"])) > 1.0  # the flange sensor felt it, the virtual client moved
+    assert np.ptp(a["client_pos_x"]) > 0.0 and np.ptp(a["client_kuka_q_cmd_1"]) > 0.0
+    assert np.ptp(a["port_energy_J"]) > 0.0  # the port's observer ran
+    _assert_same(a, b)
+
+
+def test_the_passivity_controller_on_the_compiled_facility_gives_the_readable_trace(tmp_path):
+    s_r, a, s_c, b = _both("contact_push_hil", tmp_path, duration_s=_PUSH_S, **{"facility.passivity.delay": True})
+    assert s_r["status"] == s_c["status"] == "ok"
+    assert _first(a, "in_contact") < _PUSH_S - 0.2
+    _assert_same(a, b)
+
+
+def test_the_bumper_on_the_compiled_facility_gives_the_readable_trace_bit_for_bit(tmp_path):
+    s_r, a, s_c, b = _both("bounce_1d_hil", tmp_path)  # its 2 s: the approach, the bounce, the way back
+    assert s_r["status"] == s_c["status"] == "ok"
+    assert np.max(a["bumper_penetration_m"]) > 1e-3 and np.max(np.abs(a["bumper_fx"])) > 1.0  # it bounced
+    _assert_same(a, b)
+
+
+@pytest.mark.parametrize("update, rule", [
+    ({"safety.max_contact_force_N": 2.0}, "contact_force"),
+    ({"facility.passivity.max_emulation_energy_J": 1e-6}, "emulation_energy"),
+], ids=["contact_force_row_rule", "energy_rule"])
+def test_a_stop_in_contact_on_the_compiled_facility_is_the_readable_one(update, rule, tmp_path):
+    s_r, a, s_c, b = _both("contact_push_hil", tmp_path, duration_s=_PUSH_S, **update)
+    assert s_r["status"] == s_c["status"] == "safety_stop"
+    assert rule in s_c["safety_stop"]["rule"]
+    assert s_r["safety_stop"] == s_c["safety_stop"] and s_c["safety_stop"]["controlled_stop_rows"] > 0
+    assert s_c["safety_stop"]["t_s"] > 2.9  # in the contact, not at the start
+    _assert_same(a, b)
+
+
+@pytest.mark.parametrize("name, update, why", [
+    ("capture_tumbling_hil", {}, "HoldAtCapture"),
+    ("hil_jt_tool_push", {}, "faults"),
+    ("contact_push_hil", {"facility.passivity.integrator": True}, "passive integrator"),
+])
+def test_contact_runs_without_a_compiled_form_fall_back_and_say_why(name, update, why):
+    warmup.ensure_warm("facility")
+    scn = load_scenario(SCENARIO_DIR / f"{name}.yaml", update)
+    scn = scn.model_copy(update={"duration_s": 0.01})  # (hil_jt_tool_push's fault acts later: not validated again)
+    s = run_scenario(scn, None, handle_sigint=False)
+    assert s["cycle"]["path"] == "readable" and why in s["cycle"]["why_readable"]
+    with pytest.raises(ModelError, match="no compiled cycle for this run"):
+        run_scenario(scn, None, handle_sigint=False, cycle="compiled")
+
+
+def _assert_same(a: dict, b: dict) -> None:
+    from test_compiled_facility import _assert_same as same
+
+    same(a, b)
