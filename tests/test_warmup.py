@@ -150,7 +150,7 @@ def signatures():
                     out[f"{v.py_func.__module__}.{v.__name__}"] = [str(s) for s in v.signatures]
     return out
 
-scn = load_scenario(Path(sys.argv[1]), {"duration_s": 0.06})
+scn = load_scenario(Path(sys.argv[1]), {"duration_s": float(sys.argv[2])})
 warm_up_for(scn)
 ensure_warm("facility")  # in the foreground, whatever the cache held
 before = signatures()
@@ -160,9 +160,11 @@ print(json.dumps({"before": before, "after": signatures(), "path": s["cycle"]["p
 """
 
 
-@pytest.mark.parametrize("name", ["paper_hil_jt", "paper_hil_fl"])
-def test_the_facility_compiled_cycle_compiles_nothing_in_its_run_and_not_the_reference_cycle(name):
-    proc = subprocess.run([sys.executable, "-c", _PROBE_COMPILED, str(SCENARIO_DIR / f"{name}.yaml")], cwd=REPO,
+# contact_push_hil through its first contact (~3.03 s): the contact side's readable kernels too
+@pytest.mark.parametrize("name, duration_s", [("paper_hil_jt", 0.06), ("paper_hil_fl", 0.06), ("contact_push_hil", 3.3)])
+def test_the_facility_compiled_cycle_compiles_nothing_in_its_run_and_not_the_reference_cycle(name, duration_s):
+    proc = subprocess.run([sys.executable, "-c", _PROBE_COMPILED, str(SCENARIO_DIR / f"{name}.yaml"), str(duration_s)],
+                          cwd=REPO,
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -171,4 +173,6 @@ def test_the_facility_compiled_cycle_compiles_nothing_in_its_run_and_not_the_ref
     grown = {k: v[len(before.get(k, [])):] for k, v in after.items() if len(v) > len(before.get(k, []))}
     assert not grown, f"compiled inside the run (missing from the warm-up, or other argument types): {grown}"
     assert after["facility.compiled.facility_kernels.lab_actuate_step_into"]  # the facility's kernels ran
+    if name.startswith("contact"):
+        assert after["facility.compiled.facility_kernels.lab_step_into"]  # the contact side's split step
     assert not out["reference_warmed"] and after["facility.compiled.kernels.sense_into"] == []  # only what it uses
