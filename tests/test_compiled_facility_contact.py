@@ -3,7 +3,8 @@
 * contact_push_hil (client KUKA, wrist and flange F/T sensors, wrench feedback, the client
   port's observer) and bounce_1d_hil (the bumper) through the compiled cycle give the
   readable stages' trace bit for bit, through the first contact (every column but cycle_us).
-* The passivity controller (facility.passivity.delay: true) too.
+* The passivity controller (facility.passivity.delay: true) too, and capture_tumbling_hil through
+  its capture (the handle-relative reference and the hold-at-capture latch, sampled in Python).
 * Safety stops in contact, with their controlled stops, are the readable ones: a row rule
   (safety.max_contact_force_N on the compensated wrist wrench) and the energy rule
   (a SafetyStop raised by a Python stage after the servicer's servo ran).
@@ -56,6 +57,15 @@ def test_the_bumper_on_the_compiled_facility_gives_the_readable_trace_bit_for_bi
     _assert_same(a, b)
 
 
+def test_a_capture_on_the_compiled_facility_gives_the_readable_trace_bit_for_bit(tmp_path):
+    # capture_tumbling_hil: the handle-relative reference, the gripper closing at ~6.47 s (the weld in
+    # the lab), the hold-at-capture latch after it: both Python references through the compiled cycle.
+    s_r, a, s_c, b = _both("capture_tumbling_hil", tmp_path, duration_s=7.0)
+    assert s_r["status"] == s_c["status"] == "ok"
+    assert 6.0 < _first(a, "gripper_closed") < 6.9
+    _assert_same(a, b)
+
+
 @pytest.mark.parametrize("update, rule", [
     ({"safety.max_contact_force_N": 2.0}, "contact_force"),
     ({"facility.passivity.max_emulation_energy_J": 1e-6}, "emulation_energy"),
@@ -70,7 +80,6 @@ def test_a_stop_in_contact_on_the_compiled_facility_is_the_readable_one(update, 
 
 
 @pytest.mark.parametrize("name, update, why", [
-    ("capture_tumbling_hil", {}, "HoldAtCapture"),
     ("hil_jt_tool_push", {}, "faults"),
     ("contact_push_hil", {"facility.passivity.integrator": True}, "passive integrator"),
 ])

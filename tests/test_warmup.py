@@ -161,7 +161,8 @@ print(json.dumps({"before": before, "after": signatures(), "path": s["cycle"]["p
 
 
 # contact_push_hil through its first contact (~3.03 s): the contact side's readable kernels too
-@pytest.mark.parametrize("name, duration_s", [("paper_hil_jt", 0.06), ("paper_hil_fl", 0.06), ("contact_push_hil", 3.3)])
+@pytest.mark.parametrize("name, duration_s", [("paper_hil_jt", 0.06), ("paper_hil_fl", 0.06), ("contact_push_hil", 3.3),
+                                              ("capture_tumbling_hil", 6.6)])
 def test_the_facility_compiled_cycle_compiles_nothing_in_its_run_and_not_the_reference_cycle(name, duration_s):
     proc = subprocess.run([sys.executable, "-c", _PROBE_COMPILED, str(SCENARIO_DIR / f"{name}.yaml"), str(duration_s)],
                           cwd=REPO,
@@ -173,6 +174,6 @@ def test_the_facility_compiled_cycle_compiles_nothing_in_its_run_and_not_the_ref
     grown = {k: v[len(before.get(k, [])):] for k, v in after.items() if len(v) > len(before.get(k, []))}
     assert not grown, f"compiled inside the run (missing from the warm-up, or other argument types): {grown}"
     assert after["facility.compiled.facility_kernels.lab_actuate_step_into"]  # the facility's kernels ran
-    if name.startswith("contact"):
+    if not name.startswith("paper"):
         assert after["facility.compiled.facility_kernels.lab_step_into"]  # the contact side's split step
     assert not out["reference_warmed"] and after["facility.compiled.kernels.sense_into"] == []  # only what it uses

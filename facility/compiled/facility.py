@@ -61,7 +61,7 @@ def facility_cycle(plant, controller, trajectory, supervisor):
     fr = plant._friction
     if type(controller) not in (JacobianTransposeController, FeedbackLinearizationController):
         return f"controller {getattr(controller, 'name', type(controller).__name__)!r} is not a built-in law (Python speed)"
-    if type(trajectory) is not MinimumJerkTrajectory:
+    if type(trajectory) is not MinimumJerkTrajectory and not (contact and type(trajectory) in _python_references()):
         return f"reference {type(trajectory).__name__} has no compiled form yet"
     parts = [(plant, _PLANT_STAGES + ("flange_target", "hold")), (controller, _CONTROLLER_STAGES),
              (controller.model, ("update",)), (trajectory, ("sample",)), (plant.integrator, ("step",)),
@@ -106,6 +106,7 @@ class FacilityCycle:
 
     def __init__(self, plant, controller, trajectory, supervisor) -> None:
         from controllers.feedback_linearization import FeedbackLinearizationController
+        from controllers.trajectory import MinimumJerkTrajectory
         from facility.compiled.mjc import mj_forward_fn, mj_solvem_fn, mj_step_fn, mju_mat2quat_fn, mju_rotvecquat_fn
 
         self.plant, self.controller, self.trajectory, self.supervisor = plant, controller, trajectory, supervisor
@@ -121,7 +122,10 @@ class FacilityCycle:
         self.M_pin, self.nle = self.fm.data.M, self.fm.data.nle
         self._fns = {FK.X_STEP: mj_step_fn(), FK.X_FORWARD: mj_forward_fn(), FK.X_MAT2QUAT: mju_mat2quat_fn(),
                      FK.X_ROTVEC: mju_rotvecquat_fn(), FK.X_SOLVEM: mj_solvem_fn()}
-        self.traj = pack_trajectory(trajectory)
+        # A client's references (the handle-relative one, the hold-at-capture latch) are sampled by
+        # their own Python ``sample`` each cycle, after base_state as in the readable loop.
+        self.ref_sample = None if type(trajectory) is MinimumJerkTrajectory else trajectory.sample
+        self.traj = pack_trajectory(trajectory) if self.ref_sample is None else np.zeros(2)
         self.refused: SafetyStop | None = None
         self._k = 0
         b = self.w.block
@@ -304,6 +308,8 @@ class FacilityCycle:
         fk, acc = pin.forwardKinematics, pin.getFrameClassicalAcceleration
         zeros_nv = np.zeros(nv)
         base, task, finish = FK.base_into, K.task_into, FK.lab_actuate_step_into
+        ref_sample, task_given = self.ref_sample, FK.task_given_into
+        rpos, rrot, racc = blk(K.B_RPOS), blk(K.B_RROT).reshape(3, 3), blk(K.B_RACC)
         period = plant.kuka.cmd.period
         solve, target, state = plant.kuka.solve_command, plant.flange_target, self.state_view
         fl = self.fl
@@ -340,7 +346,12 @@ class FacilityCycle:
             if marks is not None:
                 marks[2] = perf()
             reduce_free_floating(M_pin, nle, J, M, X, J_star, H_star, C_star, L_b, L_s)
-            task(ws, ix, J, H, traj, t_s)
+            if ref_sample is None:
+                task(ws, ix, J, H, traj, t_s)
+            else:
+                r = ref_sample(t_s)
+                rpos[:], rrot[:], ref_twist[:], racc[:] = r.pos_m, r.rot, r.twist, r.accel
+                task_given(ws, ix, J, H)
             if fl:
                 feedback_linearization_law(J_star, L_s, M, nle, J, drift, ee_twist, ref_twist, ref_accel, err,
                                            kp, kd, m_inv, dn, qd, tau)
@@ -371,6 +382,13 @@ class FacilityCycle:
             return code
 
         return step
+
+
+def _python_references() -> tuple:
+    from controllers.capture_hold import HoldAtCapture
+    from controllers.relative_trajectory import TargetRelativeTrajectory
+
+    return (HoldAtCapture, TargetRelativeTrajectory)
 
 
 def _indices(adr, size: int) -> np.ndarray:

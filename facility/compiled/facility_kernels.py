@@ -26,11 +26,12 @@ integers in a second table ``fx`` (X_* slots).
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
-from controllers.kernels import load_servicer_state
+from controllers.kernels import load_servicer_state, pose_error_into
 from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B_EEP, B_EER, B_ERR, B_K, B_KTDT
-from facility.compiled.kernels import B_GGAIN, B_GLIM, B_HI, B_INFO, B_LAST, B_LIM, B_LO, B_Q, B_QD, B_QPIN
+from facility.compiled.kernels import B_EET, B_GGAIN, B_GLIM, B_HI, B_INFO, B_LAST, B_LIM, B_LO, B_Q, B_QD, B_QPIN
 from facility.compiled.kernels import B_RPOS, B_RROT, B_TAU, B_TAUM, B_TH, B_THD, B_TS, B_TSD, B_VPIN
 from facility.compiled.kernels import I_ACT, I_FLEX, I_GROUPS, I_NCOL, I_NG, I_QQ, I_QV, I_TQ, I_TV, _m, _v
 from facility.compiled.mjc import call_2, call_3, call_solvem
@@ -38,7 +39,7 @@ from facility.friction import _friction_into
 from facility.kernels import momentum_form_advance, pose_chain_into, record_row_into, servo_into, torque_loop_into
 from facility.safety.supervisor import check_row
 
-__all__ = ["lab_sense_into", "base_into", "lab_actuate_step_into", "lab_step_into", "N_FACILITY_BLOCKS"]
+__all__ = ["lab_sense_into", "base_into", "lab_actuate_step_into", "lab_step_into", "task_given_into", "N_FACILITY_BLOCKS"]
 
 # Float blocks after the reference cycle's 44 (layout.facility_sizes gives their sizes)
 (F_KQ, F_KQD, F_KQC, F_FLANGE, F_LABPOS, F_LABROT, F_TAUD,
@@ -310,3 +311,17 @@ def lab_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive, qM, qfr
     for i in range(n):
         last[i] = tau[i]
     lab_sense_into(ws, ix, fx, qpos, qvel, ctrl, xpos, xmat, site_xpos)
+
+
+@njit(cache=True)
+def task_given_into(ws, ix, J, oMf):
+    """facility.compiled.kernels.task_into with the reference already in ws (B_RPOS, B_RROT, B_RTW,
+    B_RACC: a Python reference's sample, e.g. the hold-at-capture latch): the tool pose (``oMf``
+    4x4), its twist x_e' = J v and the pose error (eq. 5-7)."""
+    ee_pos, ee_rot = _v(ws, ix, B_EEP, 3), _m(ws, ix, B_EER, 3, 3)
+    for i in range(3):
+        ee_pos[i] = oMf[i, 3]
+        for k in range(3):
+            ee_rot[i, k] = oMf[i, k]
+    np.dot(J, _v(ws, ix, B_VPIN, J.shape[1]), _v(ws, ix, B_EET, 6))  # BLAS, as the readable np.dot
+    pose_error_into(ee_pos, ee_rot, _v(ws, ix, B_RPOS, 3), _m(ws, ix, B_RROT, 3, 3), _v(ws, ix, B_ERR, 6))

@@ -51,8 +51,8 @@ def dispatchers(kind: str = "reference") -> list:
     if kind == "facility":
         from facility.compiled import facility_kernels as FK
 
-        return [FK.lab_sense_into, FK.base_into, FK.lab_actuate_step_into, FK.lab_step_into, K.task_into,
-                K.sample_into]
+        return [FK.lab_sense_into, FK.base_into, FK.lab_actuate_step_into, FK.lab_step_into, FK.task_given_into,
+                K.task_into, K.sample_into]
     return [K.sense_into, K.task_into, K.actuate_step_into, K.sample_into]
 
 
@@ -192,6 +192,7 @@ def warm_up_facility() -> None:
     J[:, 6:12] = np.eye(6)
     traj = np.array([0.0, 1.0, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1])
     K.task_into(w.ws, w.ix, J, np.eye(4), traj, 0.0)
+    FK.task_given_into(w.ws, w.ix, J, np.eye(4))  # a client's Python reference (facility.compiled.facility)
     warn = np.zeros(8, dtype=np.int32)[::2]
     code = FK.lab_actuate_step_into(w.ws, w.ix, fx, qpos, qvel, ctrl, np.zeros(nv), np.zeros(nv), np.ones(nv),
                                     np.zeros(nv), xpos, xmat, site, np.zeros(7), np.zeros(ncol), warn,
