@@ -7,9 +7,11 @@ Compiled so far: the facility's free motion (paper_hil_jt, paper_hil_fl and thei
 variants): rigid or flexible joints, Stribeck friction (on the rotors; on rigid joints
 with MuJoCo's mj_solveM called by address, as the readable apply calls it), gravity
 compensation, the momentum-form virtual base, the KUKA's command interface and servo,
-the built-in JT and FL laws, the minimum-jerk reference, the supervisor. Not yet: a
-tool, a client (and its bumper, port), faults, wrench feedback, the acceleration-form
-integrator.
+the built-in JT and FL laws, the minimum-jerk reference, the supervisor; with a contact
+side (a client, its port and gripper, a wrist F/T sensor, wrench feedback, a bumper; the
+handle-relative and hold-at-capture references) the readable objects' own calls between
+the compiled passes (facility.compiled.facility_contact). Not yet: faults, the
+acceleration-form integrator, the client's passive integrator.
 
 The Pinocchio calls stay Python calls, the readable stages' own: the integrator's
 computeCentroidalMap, GravityCompensation (computeGeneralizedGravity), the controller's
