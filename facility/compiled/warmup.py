@@ -35,8 +35,11 @@ def takes_compiled_cycle(scn) -> bool:
     common = (getattr(scn, "client", None) is None and scn.arm.tool is None and not scn.faults
               and scn.controller.type in ("jacobian_transpose", "feedback_linearization")
               and getattr(scn.trajectory, "relative_to", None) is None)
-    if scn.plant == "facility":
-        return common and scn.facility.base_integrator == "momentum" and not scn.wrench_feedback
+    if scn.plant == "facility":  # a client, a tool, wrench feedback: the contact side (facility_contact)
+        law = scn.controller.type in ("jacobian_transpose", "feedback_linearization")
+        pas = getattr(scn.facility, "passivity", None)
+        passive = scn.client is not None and pas is not None and bool(pas.integrator)
+        return law and not scn.faults and scn.facility.base_integrator == "momentum" and not passive
     return common and scn.plant == "reference" and scn.arm.friction.model != "stribeck"
 
 
