@@ -222,6 +222,8 @@ class FacilityCycle:
     def sense(self) -> None:
         """Load the run's state, then the first cycle's sensing (later ones end ``lab_actuate_step_into``)."""
         self._load()
+        if self.contact is not None:
+            self.contact.bind()
         d = self.plant.data
         FK.lab_sense_into(self.w.ws, self.w.ix, self.fx, d.qpos, d.qvel, d.ctrl, d.xpos, d.xmat, d.site_xpos)
         if self.contact is not None:

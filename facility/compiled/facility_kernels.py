@@ -36,10 +36,11 @@ from facility.compiled.kernels import B_RPOS, B_RROT, B_TAU, B_TAUM, B_TH, B_THD
 from facility.compiled.kernels import I_ACT, I_FLEX, I_GROUPS, I_NCOL, I_NG, I_QQ, I_QV, I_TQ, I_TV, _m, _v
 from facility.compiled.mjc import call_2, call_3, call_solvem
 from facility.friction import _friction_into
+from facility.base_integrator.wrench import wrench_impulse_into
 from facility.kernels import momentum_form_advance, pose_chain_into, record_row_into, servo_into, torque_loop_into
 from facility.safety.supervisor import check_row
 
-__all__ = ["lab_sense_into", "base_into", "lab_actuate_step_into", "lab_step_into", "task_given_into", "N_FACILITY_BLOCKS"]
+__all__ = ["lab_sense_into", "base_into", "lab_actuate_step_into", "lab_step_into", "task_given_into", "base_wrench_into", "N_FACILITY_BLOCKS"]
 
 # Float blocks after the reference cycle's 44 (layout.facility_sizes gives their sizes)
 (F_KQ, F_KQD, F_KQC, F_FLANGE, F_LABPOS, F_LABROT, F_TAUD,
@@ -325,3 +326,32 @@ def task_given_into(ws, ix, J, oMf):
             ee_rot[i, k] = oMf[i, k]
     np.dot(J, _v(ws, ix, B_VPIN, J.shape[1]), _v(ws, ix, B_EET, 6))  # BLAS, as the readable np.dot
     pose_error_into(ee_pos, ee_rot, _v(ws, ix, B_RPOS, 3), _m(ws, ix, B_RROT, 3, 3), _v(ws, ix, B_ERR, 6))
+
+
+@njit(cache=True)
+def base_wrench_into(ws, ix, fx, A, com0, wrench, lever_b, tool_b, J, Fb, wrench_on):
+    """VirtualBaseIntegrator.step at a sample k > 0, momentum form, on the integrator's arrays bound
+    to ``ws`` (facility.compiled.facility_contact): the wrench impulse over the interval just ended
+    (facility.base_integrator.wrench.wrench_impulse_into, when ``wrench_on``; ``lever_b``, ``tool_b``:
+    the previous sample's tool lever and point, base frame), then ``momentum_form_advance`` and the
+    twist into inertial axes (mju_rotVecQuat), as ``_advance_momentum`` and ``_finish``. The
+    caller does the rest of ``step`` (q copies, the tool lever, k)."""
+    n = 7
+    pos, quat = _v(ws, ix, B_BPOS, 3), _v(ws, ix, B_BQUAT, 4)
+    lin, ang = _v(ws, ix, B_BLIN, 3), _v(ws, ix, B_BANG, 3)
+    qd = _v(ws, ix, B_QD, n)
+    quat_prev, vb, vb_prev = _v(ws, ix, F_QUATP, 4), _v(ws, ix, F_VB, 6), _v(ws, ix, F_VBP, 6)
+    com_b, com_i, h, sc = _v(ws, ix, F_COMB, 3), _v(ws, ix, F_COMI, 3), _v(ws, ix, F_H, 6), _v(ws, ix, F_SCAL, 6)
+    for i in range(4):
+        quat_prev[i] = quat[i]
+    for i in range(6):
+        vb_prev[i] = vb[i]
+    if wrench_on:
+        has = wrench_impulse_into(wrench, lever_b, tool_b, quat_prev, sc[S_DT], J, Fb, False, h, com_i, sc[S_MASS])
+        sc[S_HASH] = 1.0 if has else 0.0
+    for i in range(3):
+        com_b[i] = com0[i]
+    momentum_form_advance(A, qd, h, sc[S_HASH] != 0.0, quat_prev, vb_prev, com_b, com_i, sc[S_DT], sc[S_MASS],
+                          quat, vb, pos, lin, ang)
+    call_3(fx[X_ROTVEC], lin.ctypes.data, vb[:3].ctypes.data, quat.ctypes.data)
+    call_3(fx[X_ROTVEC], ang.ctypes.data, vb[3:].ctypes.data, quat.ctypes.data)

@@ -55,7 +55,7 @@ def dispatchers(kind: str = "reference") -> list:
         from facility.compiled import facility_kernels as FK
 
         return [FK.lab_sense_into, FK.base_into, FK.lab_actuate_step_into, FK.lab_step_into, FK.task_given_into,
-                K.task_into, K.sample_into]
+                FK.base_wrench_into, K.task_into, K.sample_into]
     return [K.sense_into, K.task_into, K.actuate_step_into, K.sample_into]
 
 
@@ -202,6 +202,9 @@ def warm_up_facility() -> None:
                                     np.ones(4, dtype=np.bool_), 0.0, 0)
     if code != 0:
         raise RuntimeError(f"facility compiled cycle warm-up: expected the dummy row to fail its first bound, got {code}")
+    z3, z6 = np.zeros(3), np.zeros(6)
+    w.block(FK.F_SCAL)[FK.S_MASS] = 1.0  # the impulse divides by the system mass
+    FK.base_wrench_into(w.ws, w.ix, fx, A, z3, z6, z3, z3.copy(), z6.copy(), z6.copy(), True)  # the contact side's base
     # The contact mode's step (mj_step on these dummy arrays would need a real model): typed, not run.
     import numba
 
