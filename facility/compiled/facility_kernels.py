@@ -17,6 +17,11 @@ centroidal map (the virtual base, momentum form) and the gravity torques g(q, R_
   (``lab_sense_into``: the LWR's encoders and torque sensors, the KUKA's encoders and
   flange, the lab's LWR base in inertial axes).
 
+With a contact side (facility.compiled.facility_contact) ``lab_actuate_step_into`` returns
+after the check (``fx[X_SPLIT]``), the contact side's Python stages run, and
+``lab_step_into`` steps; ``base_wrench_into`` is the virtual base's step with the wrench
+impulse, ``task_given_into`` ``task_into`` for a reference sampled in Python.
+
 Everything calls the readable stages' own kernels on the same numbers in the same order
 (the MuJoCo helpers through their C functions), so the trace is the readable one bit for
 bit (tests/test_compiled_facility.py). The floats live in the reference cycle's workspace
@@ -40,7 +45,8 @@ from facility.base_integrator.wrench import wrench_impulse_into
 from facility.kernels import momentum_form_advance, pose_chain_into, record_row_into, servo_into, torque_loop_into
 from facility.safety.supervisor import check_row
 
-__all__ = ["lab_sense_into", "base_into", "lab_actuate_step_into", "lab_step_into", "task_given_into", "base_wrench_into", "N_FACILITY_BLOCKS"]
+__all__ = ["lab_sense_into", "base_into", "lab_actuate_step_into", "lab_step_into", "task_given_into", "base_wrench_into",
+           "N_FACILITY_BLOCKS"]
 
 # Float blocks after the reference cycle's 44 (layout.facility_sizes gives their sizes)
 (F_KQ, F_KQD, F_KQC, F_FLANGE, F_LABPOS, F_LABROT, F_TAUD,
