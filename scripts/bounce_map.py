@@ -99,6 +99,7 @@ def collect_facility(rows: list[dict], cells: list[dict]) -> None:
                                  "bound_J": r.get("energy.port_energy_bound_J")})
 
 
+
 def acceptance(cells: list[dict]) -> dict:
     """Issue 13's acceptance over the facility's map, printed: for each compensated case whose
     uncompensated twin (same k, P, D, servo) finished, the restitution within 3 % of the truth, the

@@ -17,6 +17,11 @@ centroidal map (the virtual base, momentum form) and the gravity torques g(q, R_
   (``lab_sense_into``: the LWR's encoders and torque sensors, the KUKA's encoders and
   flange, the lab's LWR base in inertial axes).
 
+With a contact side (facility.compiled.facility_contact) ``lab_actuate_step_into`` returns
+after the check (``fx[X_SPLIT]``), the contact side's Python stages run, and
+``lab_step_into`` steps; ``base_wrench_into`` is the virtual base's step with the wrench
+impulse, ``task_given_into`` ``task_into`` for a reference sampled in Python.
+
 Everything calls the readable stages' own kernels on the same numbers in the same order
 (the MuJoCo helpers through their C functions), so the trace is the readable one bit for
 bit (tests/test_compiled_facility.py). The floats live in the reference cycle's workspace
@@ -26,19 +31,22 @@ integers in a second table ``fx`` (X_* slots).
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
-from controllers.kernels import load_servicer_state
+from controllers.kernels import load_servicer_state, pose_error_into
 from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B_EEP, B_EER, B_ERR, B_K, B_KTDT
-from facility.compiled.kernels import B_GGAIN, B_GLIM, B_HI, B_INFO, B_LAST, B_LIM, B_LO, B_Q, B_QD, B_QPIN
+from facility.compiled.kernels import B_EET, B_GGAIN, B_GLIM, B_HI, B_INFO, B_LAST, B_LIM, B_LO, B_Q, B_QD, B_QPIN
 from facility.compiled.kernels import B_RPOS, B_RROT, B_TAU, B_TAUM, B_TH, B_THD, B_TS, B_TSD, B_VPIN
 from facility.compiled.kernels import I_ACT, I_FLEX, I_GROUPS, I_NCOL, I_NG, I_QQ, I_QV, I_TQ, I_TV, _m, _v
 from facility.compiled.mjc import call_2, call_3, call_solvem
 from facility.friction import _friction_into
+from facility.base_integrator.wrench import wrench_impulse_into
 from facility.kernels import momentum_form_advance, pose_chain_into, record_row_into, servo_into, torque_loop_into
 from facility.safety.supervisor import check_row
 
-__all__ = ["lab_sense_into", "base_into", "lab_actuate_step_into", "N_FACILITY_BLOCKS"]
+__all__ = ["lab_sense_into", "base_into", "lab_actuate_step_into", "lab_step_into", "task_given_into", "base_wrench_into",
+           "N_FACILITY_BLOCKS"]
 
 # Float blocks after the reference cycle's 44 (layout.facility_sizes gives their sizes)
 (F_KQ, F_KQD, F_KQC, F_FLANGE, F_LABPOS, F_LABROT, F_TAUD,
@@ -54,10 +62,13 @@ S_DT, S_MASS, S_HASH, S_KDT, S_INVRAMP, S_FDT = range(6)
 # fx slots: address tables (offsets into fx), ids, flags, the command interface's integer state
 (X_KQ, X_KV, X_KACT, X_LBODY, X_FSITE, X_GRAV, X_FRIC, X_FDIAG, X_NF, X_FDOF, X_FACT, X_FMADR,
  X_PERIOD, X_DELAYC, X_INTERP, X_CAP, X_HEAD, X_COUNT, X_TLAST, X_HASLAST, X_PENDING, X_REFUSED, X_QT,
- X_C0, X_STEP, X_FORWARD, X_MAT2QUAT, X_ROTVEC, X_MADDR, X_DADDR, X_SOLVEM, X_NV) = range(32)
+ X_C0, X_STEP, X_FORWARD, X_MAT2QUAT, X_ROTVEC, X_MADDR, X_DADDR, X_SOLVEM, X_NV, X_SPLIT) = range(33)
 # X_STEP..X_ROTVEC, X_SOLVEM: the C addresses of mj_step, mj_forward, mju_mat2Quat, mju_rotVecQuat, mj_solveM
 # (facility.compiled.mjc.address; called through mjc.call_2 / call_3), X_MADDR/X_DADDR: mjModel*, mjData*
-X_TABLES = 32  # (>= the slots above) where the address tables and the queue's delivery cycles start
+# X_SPLIT: 1 when the contact side's Python stages run between the check and the step (a client, a tool,
+# a bumper: facility.compiled.facility's contact mode), so lab_actuate_step_into returns after the check
+# and ``lab_step_into`` steps
+X_TABLES = 33  # (>= the slots above) where the address tables and the queue's delivery cycles start
 if X_NV >= X_TABLES:  # the slots would overlap the tables
     raise ImportError("facility_kernels: X_TABLES must follow the last fx slot")
 
@@ -272,8 +283,18 @@ def lab_actuate_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive,
     groups = ix[og:og + 4 * ng].reshape((ng, 4))
     code = check_row(row, _v(ws, ix, B_LO, ncol), _v(ws, ix, B_HI, ncol), groups, _v(ws, ix, B_GLIM, ng),
                      _v(ws, ix, B_GGAIN, ng), warn, warn_mask, _v(ws, ix, B_INFO, 4))
-    if code >= 0 or fx[X_REFUSED]:
+    if code >= 0 or fx[X_REFUSED] or fx[X_SPLIT]:
         return code
+    lab_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive, qM, qfrc_applied, xpos, xmat, site_xpos)
+    return code
+
+
+@njit(cache=True)
+def lab_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive, qM, qfrc_applied, xpos, xmat, site_xpos):
+    """The physics step of a row that passed (FacilityPlant.step without faults and bumper): the
+    Stribeck friction, mj_step, the applied torques kept (B_LAST), the next cycle's sensing."""
+    n = 7
+    tau = _v(ws, ix, B_TAU, n)
     if fx[X_FRIC]:  # facility.friction.StribeckFriction.apply
         nf = fx[X_NF]
         madr = fx[fx[X_FMADR]:fx[X_FMADR] + nf]
@@ -297,4 +318,46 @@ def lab_actuate_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive,
     for i in range(n):
         last[i] = tau[i]
     lab_sense_into(ws, ix, fx, qpos, qvel, ctrl, xpos, xmat, site_xpos)
-    return code
+
+
+@njit(cache=True)
+def task_given_into(ws, ix, J, oMf):
+    """facility.compiled.kernels.task_into with the reference already in ws (B_RPOS, B_RROT, B_RTW,
+    B_RACC: a Python reference's sample, e.g. the hold-at-capture latch): the tool pose (``oMf``
+    4x4), its twist x_e' = J v and the pose error (eq. 5-7)."""
+    ee_pos, ee_rot = _v(ws, ix, B_EEP, 3), _m(ws, ix, B_EER, 3, 3)
+    for i in range(3):
+        ee_pos[i] = oMf[i, 3]
+        for k in range(3):
+            ee_rot[i, k] = oMf[i, k]
+    np.dot(J, _v(ws, ix, B_VPIN, J.shape[1]), _v(ws, ix, B_EET, 6))  # BLAS, as the readable np.dot
+    pose_error_into(ee_pos, ee_rot, _v(ws, ix, B_RPOS, 3), _m(ws, ix, B_RROT, 3, 3), _v(ws, ix, B_ERR, 6))
+
+
+@njit(cache=True)
+def base_wrench_into(ws, ix, fx, A, com0, wrench, lever_b, tool_b, J, Fb, wrench_on):
+    """VirtualBaseIntegrator.step at a sample k > 0, momentum form, on the integrator's arrays bound
+    to ``ws`` (facility.compiled.facility_contact): the wrench impulse over the interval just ended
+    (facility.base_integrator.wrench.wrench_impulse_into, when ``wrench_on``; ``lever_b``, ``tool_b``:
+    the previous sample's tool lever and point, base frame), then ``momentum_form_advance`` and the
+    twist into inertial axes (mju_rotVecQuat), as ``_advance_momentum`` and ``_finish``. The
+    caller does the rest of ``step`` (q copies, the tool lever, k)."""
+    n = 7
+    pos, quat = _v(ws, ix, B_BPOS, 3), _v(ws, ix, B_BQUAT, 4)
+    lin, ang = _v(ws, ix, B_BLIN, 3), _v(ws, ix, B_BANG, 3)
+    qd = _v(ws, ix, B_QD, n)
+    quat_prev, vb, vb_prev = _v(ws, ix, F_QUATP, 4), _v(ws, ix, F_VB, 6), _v(ws, ix, F_VBP, 6)
+    com_b, com_i, h, sc = _v(ws, ix, F_COMB, 3), _v(ws, ix, F_COMI, 3), _v(ws, ix, F_H, 6), _v(ws, ix, F_SCAL, 6)
+    for i in range(4):
+        quat_prev[i] = quat[i]
+    for i in range(6):
+        vb_prev[i] = vb[i]
+    if wrench_on:
+        has = wrench_impulse_into(wrench, lever_b, tool_b, quat_prev, sc[S_DT], J, Fb, False, h, com_i, sc[S_MASS])
+        sc[S_HASH] = 1.0 if has else 0.0
+    for i in range(3):
+        com_b[i] = com0[i]
+    momentum_form_advance(A, qd, h, sc[S_HASH] != 0.0, quat_prev, vb_prev, com_b, com_i, sc[S_DT], sc[S_MASS],
+                          quat, vb, pos, lin, ang)
+    call_3(fx[X_ROTVEC], lin.ctypes.data, vb[:3].ctypes.data, quat.ctypes.data)
+    call_3(fx[X_ROTVEC], ang.ctypes.data, vb[3:].ctypes.data, quat.ctypes.data)

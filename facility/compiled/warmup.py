@@ -33,16 +33,17 @@ def takes_compiled_cycle(scn) -> bool:
     """Whether ``scn``'s stages all have a compiled form (facility.compiled.reference's and
     facility.compiled.facility's tests, on the scenario)."""
     law = not scn.faults and scn.controller.type in ("jacobian_transpose", "feedback_linearization")
-    if scn.plant == "facility":  # free motion only so far
-        return (law and getattr(scn, "client", None) is None and scn.arm.tool is None
-                and getattr(scn.trajectory, "relative_to", None) is None
-                and scn.facility.base_integrator == "momentum" and not scn.wrench_feedback)
+    if scn.plant == "facility":  # a client, a tool, wrench feedback: the contact side (facility_contact)
+        pas = getattr(scn.facility, "passivity", None)
+        passive = scn.client is not None and pas is not None and bool(pas.integrator)
+        return law and scn.facility.base_integrator == "momentum" and not passive
     return law and scn.plant == "reference" and scn.arm.friction.model != "stribeck"
 
 
 def uses_contact_stages(scn) -> bool:
-    """Whether ``scn``'s compiled cycle has the contact stages (facility.compiled.contact): a client,
-    arm.tool or a target-relative reference on the reference plant."""
+    """Whether ``scn``'s compiled cycle has the reference plant's contact stages (facility.compiled.contact):
+    a client, arm.tool or a target-relative reference on the reference plant (the facility's contact side,
+    facility.compiled.facility_contact, is in the facility kernels)."""
     return scn.plant == "reference" and (getattr(scn, "client", None) is not None or scn.arm.tool is not None
                                          or getattr(scn.trajectory, "relative_to", None) is not None)
 
@@ -59,7 +60,8 @@ def dispatchers(kind: str = "reference", contact: bool = False) -> list:
     if kind == "facility":
         from facility.compiled import facility_kernels as FK
 
-        return [FK.lab_sense_into, FK.base_into, FK.lab_actuate_step_into, K.task_into, K.sample_into]
+        return [FK.lab_sense_into, FK.base_into, FK.lab_actuate_step_into, FK.lab_step_into, FK.task_given_into,
+                FK.base_wrench_into, K.task_into, K.sample_into]
     out = [K.sense_into, K.task_into, K.actuate_step_into, K.sample_into]
     if contact:
         from facility.compiled import contact_kernels as CK
@@ -201,8 +203,9 @@ def warm_up_facility() -> None:
     w.block(K.B_HI)[:] = np.inf
     w.block(K.B_LIM)[:] = 1.0
     fx = np.zeros(64, dtype=np.int64)
-    for slot, o in ((FK.X_KQ, 32), (FK.X_KV, 38), (FK.X_KACT, 44), (FK.X_FDOF, 50), (FK.X_FACT, 50),
-                    (FK.X_FMADR, 50), (FK.X_QT, 57)):
+    o0 = FK.X_TABLES
+    for slot, o in ((FK.X_KQ, o0), (FK.X_KV, o0 + 6), (FK.X_KACT, o0 + 12), (FK.X_FDOF, o0 + 18),
+                    (FK.X_FACT, o0 + 18), (FK.X_FMADR, o0 + 18), (FK.X_QT, o0 + 25)):
         fx[slot] = o
     fx[FK.X_CAP], fx[FK.X_PERIOD], fx[FK.X_C0], fx[FK.X_NF] = 1, 1, 55, 7
     fx[FK.X_ROTVEC], fx[FK.X_MAT2QUAT] = address(mju_rotvecquat_fn()), address(mju_mat2quat_fn())  # both run here
@@ -216,12 +219,21 @@ def warm_up_facility() -> None:
     J[:, 6:12] = np.eye(6)
     traj = np.array([0.0, 1.0, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1])
     K.task_into(w.ws, w.ix, J, np.eye(4), traj, 0.0)
+    FK.task_given_into(w.ws, w.ix, J, np.eye(4))  # a client's Python reference (facility.compiled.facility)
     warn = np.zeros(8, dtype=np.int32)[::2]
     code = FK.lab_actuate_step_into(w.ws, w.ix, fx, qpos, qvel, ctrl, np.zeros(nv), np.zeros(nv), np.ones(nv),
                                     np.zeros(nv), xpos, xmat, site, np.zeros(7), np.zeros(ncol), warn,
                                     np.ones(4, dtype=np.bool_), 0.0, 0)
     if code != 0:
         raise RuntimeError(f"facility compiled cycle warm-up: expected the dummy row to fail its first bound, got {code}")
+    z3, z6 = np.zeros(3), np.zeros(6)
+    w.block(FK.F_SCAL)[FK.S_MASS] = 1.0  # the impulse divides by the system mass
+    FK.base_wrench_into(w.ws, w.ix, fx, A, z3, z6, z3, z3.copy(), z6.copy(), z6.copy(), True)  # the contact side's base
+    # The contact mode's step (mj_step on these dummy arrays would need a real model): typed, not run.
+    import numba
+
+    FK.lab_step_into.compile(tuple(numba.typeof(a) for a in (
+        w.ws, w.ix, fx, qpos, qvel, ctrl, np.zeros(nv), np.zeros(nv), np.ones(nv), np.zeros(nv), xpos, xmat, site)))
 
 
 def warm_up_contact() -> None:
