@@ -33,7 +33,7 @@ from facility.compiled import facility_kernels as FK
 from facility.compiled import kernels as K
 from facility.compiled.facility_contact import ContactSide, contact_why_not, has_contact_side
 from facility.compiled.layout import Workspace, facility_sizes, pack_trajectory
-from facility.compiled.mjc import address
+from facility.compiled.cfunc import address_of
 from facility.compiled.reference import ReferenceCycle, _CONTROLLER_STAGES, _PLANT_STAGES, _replaced
 from facility.errors import SafetyStop
 
@@ -201,7 +201,7 @@ class FacilityCycle:
         fx[FK.X_C0] = self.fx_c0
         fx[FK.X_SPLIT] = int(self.side is not None)
         for slot, fn in self._fns.items():
-            fx[slot] = address(fn)
+            fx[slot] = address_of(fn)
         fx[FK.X_MADDR], fx[FK.X_DADDR] = plant.model._address, plant.data._address
         if any(cmd._queue_lost):
             raise RuntimeError("the compiled command interface has no lost packets (faults keep the readable stages)")

@@ -39,7 +39,7 @@ from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B
 from facility.compiled.kernels import B_EET, B_GGAIN, B_GLIM, B_HI, B_INFO, B_LAST, B_LIM, B_LO, B_Q, B_QD, B_QPIN
 from facility.compiled.kernels import B_RPOS, B_RROT, B_TAU, B_TAUM, B_TH, B_THD, B_TS, B_TSD, B_VPIN
 from facility.compiled.kernels import I_ACT, I_FLEX, I_GROUPS, I_NCOL, I_NG, I_QQ, I_QV, I_TQ, I_TV, _m, _v
-from facility.compiled.mjc import call_2, call_3, call_solvem
+from facility.compiled.cfunc import call_void
 from facility.friction import _friction_into
 from facility.base_integrator.wrench import wrench_impulse_into
 from facility.kernels import momentum_form_advance, pose_chain_into, record_row_into, servo_into, torque_loop_into
@@ -64,7 +64,7 @@ S_DT, S_MASS, S_HASH, S_KDT, S_INVRAMP, S_FDT = range(6)
  X_PERIOD, X_DELAYC, X_INTERP, X_CAP, X_HEAD, X_COUNT, X_TLAST, X_HASLAST, X_PENDING, X_REFUSED, X_QT,
  X_C0, X_STEP, X_FORWARD, X_MAT2QUAT, X_ROTVEC, X_MADDR, X_DADDR, X_SOLVEM, X_NV, X_SPLIT) = range(33)
 # X_STEP..X_ROTVEC, X_SOLVEM: the C addresses of mj_step, mj_forward, mju_mat2Quat, mju_rotVecQuat, mj_solveM
-# (facility.compiled.mjc.address; called through mjc.call_2 / call_3), X_MADDR/X_DADDR: mjModel*, mjData*
+# (facility.compiled.cfunc.address_of; called through cfunc.call_void), X_MADDR/X_DADDR: mjModel*, mjData*
 # X_SPLIT: 1 when the contact side's Python stages run between the check and the step (a client, a tool,
 # a bumper: facility.compiled.facility's contact mode), so lab_actuate_step_into returns after the check
 # and ``lab_step_into`` steps
@@ -140,8 +140,8 @@ def base_into(ws, ix, fx, A, com0, advance):
             com_b[i] = com0[i]
         momentum_form_advance(A, qd, _v(ws, ix, F_H, 6), sc[S_HASH] != 0.0, quat_prev, vb_prev, com_b,
                               _v(ws, ix, F_COMI, 3), sc[S_DT], sc[S_MASS], quat, vb, pos, lin, ang)
-        call_3(fx[X_ROTVEC], lin.ctypes.data, vb[:3].ctypes.data, quat.ctypes.data)
-        call_3(fx[X_ROTVEC], ang.ctypes.data, vb[3:].ctypes.data, quat.ctypes.data)
+        call_void(fx[X_ROTVEC], lin.ctypes.data, vb[:3].ctypes.data, quat.ctypes.data)
+        call_void(fx[X_ROTVEC], ang.ctypes.data, vb[3:].ctypes.data, quat.ctypes.data)
     load_servicer_state(pos, quat, lin, ang, q, qd, _v(ws, ix, B_QPIN, 7 + n), _v(ws, ix, B_VPIN, 6 + n),
                         _m(ws, ix, B_BROT, 3, 3))
 
@@ -275,7 +275,7 @@ def lab_actuate_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive,
     for i in range(3):
         row[c + 12 + i] = labpos[i]
         row[c + 25 + i] = fl[i]
-    call_2(fx[X_MAT2QUAT], row[c + 15:c + 19].ctypes.data, _v(ws, ix, F_LABROT, 9).ctypes.data)  # mju_mat2Quat
+    call_void(fx[X_MAT2QUAT], row[c + 15:c + 19].ctypes.data, _v(ws, ix, F_LABROT, 9).ctypes.data)  # mju_mat2Quat
     for i in range(n):
         row[c + 28 + i] = taud[i]
     ncol, ng = ix[I_NCOL], ix[I_NG]
@@ -300,12 +300,12 @@ def lab_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive, qM, qfr
         madr = fx[fx[X_FMADR]:fx[X_FMADR] + nf]
         dofs = fx[fx[X_FDOF]:fx[X_FDOF] + nf]
         if qM[madr[0]] <= 0.0:
-            call_2(fx[X_FORWARD], fx[X_MADDR], fx[X_DADDR])  # fresh data: no mass matrix computed yet
+            call_void(fx[X_FORWARD], fx[X_MADDR], fx[X_DADDR])  # fresh data: no mass matrix computed yet
         if not fx[X_FDIAG]:  # rigid joints: the rows of M^-1 for the dofs (mj_solveM on unit rows)
             nv = fx[X_NV]
             xs = _v(ws, ix, F_FX, nf * nv)
-            call_solvem(fx[X_SOLVEM], fx[X_MADDR], fx[X_DADDR], xs.ctypes.data,
-                        _v(ws, ix, F_FUNIT, nf * nv).ctypes.data, nf)
+            call_void(fx[X_SOLVEM], fx[X_MADDR], fx[X_DADDR], xs.ctypes.data,
+                      _v(ws, ix, F_FUNIT, nf * nv).ctypes.data, np.int32(nf))  # mj_solveM's n is a C int
             minv = _v(ws, ix, F_FMINV, nf)
             for i in range(nf):
                 minv[i] = xs[i * nv + dofs[i]]
@@ -313,7 +313,7 @@ def lab_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive, qM, qfr
                        dofs, fx[fx[X_FACT]:fx[X_FACT] + nf], _v(ws, ix, F_FGEAR, nf),
                        _v(ws, ix, F_FMINV, nf), _v(ws, ix, F_FC, nf), _v(ws, ix, F_FS, nf), _v(ws, ix, F_FVS, nf),
                        _v(ws, ix, F_SCAL, 6)[S_FDT], qfrc_applied)
-    call_2(fx[X_STEP], fx[X_MADDR], fx[X_DADDR])  # mj_step
+    call_void(fx[X_STEP], fx[X_MADDR], fx[X_DADDR])  # mj_step
     last = _v(ws, ix, B_LAST, n)
     for i in range(n):
         last[i] = tau[i]
@@ -359,5 +359,5 @@ def base_wrench_into(ws, ix, fx, A, com0, wrench, lever_b, tool_b, J, Fb, wrench
         com_b[i] = com0[i]
     momentum_form_advance(A, qd, h, sc[S_HASH] != 0.0, quat_prev, vb_prev, com_b, com_i, sc[S_DT], sc[S_MASS],
                           quat, vb, pos, lin, ang)
-    call_3(fx[X_ROTVEC], lin.ctypes.data, vb[:3].ctypes.data, quat.ctypes.data)
-    call_3(fx[X_ROTVEC], ang.ctypes.data, vb[3:].ctypes.data, quat.ctypes.data)
+    call_void(fx[X_ROTVEC], lin.ctypes.data, vb[:3].ctypes.data, quat.ctypes.data)
+    call_void(fx[X_ROTVEC], ang.ctypes.data, vb[3:].ctypes.data, quat.ctypes.data)

@@ -20,13 +20,9 @@ import os
 from functools import lru_cache
 
 import mujoco
-from llvmlite import ir
-from numba import types
-from numba.extending import intrinsic
 
 __all__ = ["libmujoco", "mj_step_fn", "mj_forward_fn", "mju_quat2mat_fn", "mju_mat2quat_fn", "mju_rotvecquat_fn",
-           "mj_solvem_fn", "mj_object_velocity_fn", "mj_contact_force_fn", "time_view", "address", "call_2", "call_3",
-           "call_solvem"]
+           "mj_solvem_fn", "mj_object_velocity_fn", "mj_contact_force_fn", "time_view"]
 
 
 @lru_cache(maxsize=1)
@@ -112,62 +108,6 @@ def mju_rotvecquat_fn():
     f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
     f.restype = None
     return f
-
-
-def address(fn) -> int:
-    """The C address of a ctypes function above, for ``call_2`` / ``call_3`` (an int a kernel
-    takes in its integer table: passing the ctypes object itself costs a dispatcher ~5 us to
-    hundreds of us per call to type it, measured in a facility run)."""
-    return int(ctypes.cast(fn, ctypes.c_void_p).value)
-
-
-@intrinsic
-def call_2(typingctx, fn, a, b):
-    """``void fn(void*, void*)`` at address ``fn`` (an integer) on addresses ``a``, ``b``:
-    MuJoCo's functions called from nopython code without a ctypes argument."""
-    if not all(isinstance(x, types.Integer) for x in (fn, a, b)):
-        return None
-    sig = types.void(fn, a, b)
-
-    def codegen(context, builder, signature, args):
-        vp = ir.IntType(8).as_pointer()
-        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [vp, vp]).as_pointer())
-        builder.call(f, [builder.inttoptr(args[1], vp), builder.inttoptr(args[2], vp)])
-        return context.get_dummy_value()
-
-    return sig, codegen
-
-
-@intrinsic
-def call_3(typingctx, fn, a, b, c):
-    """``void fn(void*, void*, void*)`` at address ``fn`` on addresses ``a``, ``b``, ``c``."""
-    if not all(isinstance(x, types.Integer) for x in (fn, a, b, c)):
-        return None
-    sig = types.void(fn, a, b, c)
-
-    def codegen(context, builder, signature, args):
-        vp = ir.IntType(8).as_pointer()
-        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [vp, vp, vp]).as_pointer())
-        builder.call(f, [builder.inttoptr(args[1], vp), builder.inttoptr(args[2], vp), builder.inttoptr(args[3], vp)])
-        return context.get_dummy_value()
-
-    return sig, codegen
-
-
-@intrinsic
-def call_solvem(typingctx, fn, m, d, x, y, n):
-    """``mj_solveM(m, d, x, y, n)`` at address ``fn``: every argument an integer (addresses, and n rows)."""
-    if not all(isinstance(v, types.Integer) for v in (fn, m, d, x, y, n)):
-        return None
-    sig = types.void(fn, m, d, x, y, n)
-
-    def codegen(context, builder, signature, args):
-        vp, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
-        f = builder.inttoptr(args[0], ir.FunctionType(ir.VoidType(), [vp, vp, vp, vp, i32]).as_pointer())
-        builder.call(f, [builder.inttoptr(a, vp) for a in args[1:5]] + [builder.trunc(args[5], i32)])
-        return context.get_dummy_value()
-
-    return sig, codegen
 
 
 def time_view(data) -> "np.ndarray":

@@ -192,7 +192,8 @@ def warm_up_facility() -> None:
     from facility.compiled import facility_kernels as FK
     from facility.compiled import kernels as K
     from facility.compiled.layout import Workspace, facility_sizes
-    from facility.compiled.mjc import address, mju_mat2quat_fn, mju_rotvecquat_fn
+    from facility.compiled.cfunc import address_of
+    from facility.compiled.mjc import mju_mat2quat_fn, mju_rotvecquat_fn
 
     ncol = 105  # 55 + 14 of flexible joints + the facility's 35 + cycle_us
     w = Workspace(7, ncol, np.zeros((0, 4), dtype=np.int64), facility_sizes(1, 7, 40))
@@ -208,7 +209,7 @@ def warm_up_facility() -> None:
                     (FK.X_FACT, o0 + 18), (FK.X_FMADR, o0 + 18), (FK.X_QT, o0 + 25)):
         fx[slot] = o
     fx[FK.X_CAP], fx[FK.X_PERIOD], fx[FK.X_C0], fx[FK.X_NF] = 1, 1, 55, 7
-    fx[FK.X_ROTVEC], fx[FK.X_MAT2QUAT] = address(mju_rotvecquat_fn()), address(mju_mat2quat_fn())  # both run here
+    fx[FK.X_ROTVEC], fx[FK.X_MAT2QUAT] = address_of(mju_rotvecquat_fn()), address_of(mju_mat2quat_fn())  # both run here
     qpos, qvel, ctrl, nv = np.zeros(40), np.zeros(40), np.zeros(20), 40
     xpos, xmat, site = np.zeros((4, 3)), np.tile(np.eye(3).ravel(), (4, 1)), np.zeros((4, 3))
     FK.lab_sense_into(w.ws, w.ix, fx, qpos, qvel, ctrl, xpos, xmat, site)
