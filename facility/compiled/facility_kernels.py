@@ -35,10 +35,11 @@ import numpy as np
 from numba import njit
 
 from controllers.kernels import load_servicer_state, pose_error_into
-from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B_EEP, B_EER, B_ERR, B_K, B_KTDT
-from facility.compiled.kernels import B_EET, B_GGAIN, B_GLIM, B_HI, B_INFO, B_LAST, B_LIM, B_LO, B_Q, B_QD, B_QPIN
-from facility.compiled.kernels import B_RPOS, B_RROT, B_TAU, B_TAUM, B_TH, B_THD, B_TS, B_TSD, B_VPIN
-from facility.compiled.kernels import I_ACT, I_FLEX, I_GROUPS, I_NCOL, I_NG, I_QQ, I_QV, I_TQ, I_TV, _m, _v
+from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B_EEP, B_EER, B_ERR, B_KTDT, B_EET
+from facility.compiled.kernels import B_GGAIN, B_GLIM, B_HI, B_INFO, B_LAST, B_LIM, B_LO, B_Q, B_QD, B_QPIN, B_RPOS
+from facility.compiled.kernels import B_RROT, B_TAU, B_TAUM, B_TH, B_TS, B_TSD, B_VPIN, I_ACT, I_FLEX, I_GROUPS, I_NCOL
+from facility.compiled.kernels import I_NG, _m, _v
+from facility.compiled.kernels import lwr_sense_into
 from facility.compiled.cfunc import call_void
 from facility.friction import _friction_into
 from facility.base_integrator.wrench import wrench_impulse_into
@@ -80,27 +81,7 @@ def lab_sense_into(ws, ix, fx, qpos, qvel, ctrl, xpos, xmat, site_xpos):
     is the lab's origin, reset checks), the LWR base's pose in inertial axes (pose_chain_into),
     and the joints into the integrator's Pinocchio q for the next centroidal map."""
     n = 7
-    q, qd = _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n)
-    th, thd = _v(ws, ix, B_TH, n), _v(ws, ix, B_THD, n)
-    ts, tsd = _v(ws, ix, B_TS, n), _v(ws, ix, B_TSD, n)
-    qq, qv = ix[I_QQ], ix[I_QV]
-    for i in range(n):
-        q[i] = qpos[ix[qq + i]]
-        qd[i] = qvel[ix[qv + i]]
-    if ix[I_FLEX]:
-        K = _v(ws, ix, B_K, n)
-        tq, tv = ix[I_TQ], ix[I_TV]
-        for i in range(n):
-            th[i] = qpos[ix[tq + i]]
-            thd[i] = qvel[ix[tv + i]]
-            ts[i] = (th[i] - q[i]) * K[i]  # tau_s = K_m (theta - q), eq. 18
-            tsd[i] = (thd[i] - qd[i]) * K[i]
-    else:
-        a = ix[I_ACT]
-        for i in range(n):
-            th[i] = q[i]
-            thd[i] = qd[i]
-            ts[i] = ctrl[ix[a + i]]
+    lwr_sense_into(ws, ix, qpos, qvel, ctrl)
     kq, kqd = _v(ws, ix, F_KQ, 6), _v(ws, ix, F_KQD, 6)
     oq, ov = fx[X_KQ], fx[X_KV]
     for i in range(6):
@@ -113,7 +94,7 @@ def lab_sense_into(ws, ix, fx, qpos, qvel, ctrl, xpos, xmat, site_xpos):
     lb = fx[X_LBODY]
     pose_chain_into(_m(ws, ix, F_RIL, 3, 3), _v(ws, ix, F_PIL, 3), xpos[lb], xmat[lb], _m(ws, ix, F_RMI, 3, 3),
                     _v(ws, ix, F_PMI, 3), _v(ws, ix, F_LABPOS, 3), _m(ws, ix, F_LABROT, 3, 3))
-    iq = _v(ws, ix, F_IQPIN, 7 + n)
+    iq, q = _v(ws, ix, F_IQPIN, 7 + n), _v(ws, ix, B_Q, n)
     for i in range(n):
         iq[7 + i] = q[i]
 

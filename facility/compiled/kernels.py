@@ -87,9 +87,11 @@ def sample_into(traj, t_s, pos, rot, twist, accel):
 
 
 @njit(cache=True)
-def sense_into(ws, ix, qpos, qvel, ctrl, quat2mat):
-    """The reference plant's sensors and base state (MuJoCo's free body) into ``ws``, and
-    Pinocchio's (q, v) of that state (controllers.kernels.load_servicer_state)."""
+def lwr_sense_into(ws, ix, qpos, qvel, ctrl):
+    """The LWR's joint sensors into ``ws`` (both plants: facility.plants.lwr_io.LwrIO.read):
+    link positions and rates, and with flexible joints the motor side and the joint torque
+    sensors tau_s = K_m (theta - q) (eq. 18); with rigid joints the motor side is the link
+    side and the torque sensors read the actuators' torque."""
     n = 7
     q, qd = _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n)
     th, thd = _v(ws, ix, B_TH, n), _v(ws, ix, B_THD, n)
@@ -112,6 +114,15 @@ def sense_into(ws, ix, qpos, qvel, ctrl, quat2mat):
             th[i] = q[i]
             thd[i] = qd[i]
             ts[i] = ctrl[ix[a + i]]
+
+
+@njit(cache=True)
+def sense_into(ws, ix, qpos, qvel, ctrl, quat2mat):
+    """The reference plant's sensors and base state (MuJoCo's free body) into ``ws``, and
+    Pinocchio's (q, v) of that state (controllers.kernels.load_servicer_state)."""
+    n = 7
+    lwr_sense_into(ws, ix, qpos, qvel, ctrl)
+    q, qd = _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n)
     fq, fv = ix[I_FQ], ix[I_FV]
     pos, quat = _v(ws, ix, B_BPOS, 3), _v(ws, ix, B_BQUAT, 4)
     lin, ang = _v(ws, ix, B_BLIN, 3), _v(ws, ix, B_BANG, 3)
