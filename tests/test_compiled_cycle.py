@@ -101,6 +101,25 @@ def test_compiled_cycle_gives_the_readable_trace_bit_for_bit(name, tmp_path):
     _assert_same(a, b)
 
 
+# The facility's arm on the orbit's plant (what the truth of paper_hil_jt runs): its Stribeck friction (coulomb from
+# paper_hil_jt.yaml), rigid joints (M^-1 rows by mj_solveM) and flexible ones (the rotors' diagonal of M).
+_STRIBECK = {"arm.friction.model": "stribeck", "arm.friction.coulomb_Nm": [0.55, 0.87, 0.64, 1.28, 0.84, 0.30, 0.56],
+             "arm.friction.viscous_Nms_per_rad": [1.0, 1.0, 0.5, 0.5, 0.3, 0.1, 0.1]}
+
+
+@pytest.mark.parametrize("joints", ["rigid", "flexible"])
+def test_compiled_cycle_with_stribeck_friction_gives_the_readable_trace_bit_for_bit(joints, tmp_path):
+    upd = {"duration_s": 2.5, "arm.joints": joints, **_STRIBECK}
+    s_r, a = _trace("paper_sim_jt", "readable", tmp_path, **upd)
+    s_c, b = _trace("paper_sim_jt", "compiled", tmp_path, **upd)
+    assert s_c["cycle"] == {"path": "compiled"} and s_r["status"] == s_c["status"] == "ok"
+    assert np.ptp(a["ee_pos_x"]) > 1e-3  # the move started (friction holds it back: 1.3 mm by 2.5 s, rigid)
+    _assert_same(a, b)
+    # the friction acted: without it the same run's joints move differently
+    s_0, z = _trace("paper_sim_jt", "compiled", tmp_path / "nofric", duration_s=2.5, **{"arm.joints": joints})
+    assert not np.array_equal(a["tau_cmd_1"], z["tau_cmd_1"])
+
+
 def test_a_safety_stop_on_the_compiled_cycle_is_the_readable_one(tmp_path):
     # 0.1 mm of tracking error stops the move (it reaches 0.26 mm by 2.5 s); the controlled stop then runs the readable stages.
     upd = {"duration_s": 2.5, "safety.max_tracking_error_m": 1e-4}
@@ -150,8 +169,8 @@ def test_first_run_on_a_cold_cache_is_readable_and_compiles_in_the_background(mo
 # ------------------------------------------------------------------ the contact stages (facility.compiled.contact)
 # Each case runs through the stage it exercises: contact_push_sim's probe touches the plate at 2.67 s (3.2 s: 530
 # rows in contact), bounce_1d_sim's client meets the bumper at ~0.2 s, capture_tumbling_sim's gripper closes at
-# 6.47 s, and the tool alone (hil_jt_tool_push on the orbit's plant, without its fault and Stribeck friction,
-# which have no compiled form) carries its 7 truth columns.
+# 6.47 s, and the tool alone (hil_jt_tool_push on the orbit's plant, without its fault, which has no compiled form,
+# with its Stribeck friction) carries its 7 truth columns.
 _CONTACT_CASES = {
     "contact_push": ("contact_push_sim", {"duration_s": 3.2}),
     "contact_push_flex_fl": ("contact_push_sim", {"duration_s": 3.2, "arm.joints": "flexible",
@@ -160,8 +179,9 @@ _CONTACT_CASES = {
     # the hold at capture (controllers/capture_hold.py, on by default with a gripper) has no compiled form yet:
     # off here, so that the compiled capture stage is compared; with it the run falls back (the next test)
     "capture": ("capture_tumbling_sim", {"duration_s": 6.6, "trajectory.hold_at_capture": False}),
-    "tool_only": ("hil_jt_tool_push", {"duration_s": 2.5, "plant": "reference", "faults": [],
-                                       "arm.friction.model": "mujoco_frictionloss"}),
+    # the facility's arm on the orbit's plant, as the truth of contact_push_hil runs it: flexible joints, Stribeck
+    "contact_push_flex_stribeck": ("contact_push_sim", {"duration_s": 3.2, "arm.joints": "flexible", **_STRIBECK}),
+    "tool_only": ("hil_jt_tool_push", {"duration_s": 2.5, "plant": "reference", "faults": []}),  # its own Stribeck
 }
 
 

@@ -5,7 +5,7 @@ controllers.kernels.reduce_free_floating), ``task_into`` (the reference, the too
 and twist, the pose error, eq. 5-7), the JT (eq. 8, 11) or FL (eq. 13, 15) law
 (controllers.kernels), then ``actuate_step_into``: the actuators (saturation, or the
 joint-torque loop of flexible joints), the trace row, the supervisor's row check and, if
-the row passes, MuJoCo's mj_step (through its C function, facility.compiled.mjc) and the
+the row passes, the Stribeck friction (facility.compiled.friction_kernels, when the arm has it) and MuJoCo's mj_step (through its C function, facility.compiled.mjc) and the
 next cycle's sensing (``sense_into``: the readable ``sense`` + ``base_state`` + the
 state's load into Pinocchio's (q, v)).
 
@@ -28,6 +28,7 @@ from numba import njit
 from controllers.kernels import load_servicer_state, min_jerk_segment_into, pose_error_into
 from facility.kernels import record_row_into, torque_loop_into
 from facility.compiled.cfunc import call_void
+from facility.compiled.friction_kernels import friction_apply
 from facility.safety.supervisor import check_row
 
 __all__ = ["sense_into", "task_into", "actuate_step_into", "sample_into", "LAW_JT", "LAW_FL"]
@@ -37,7 +38,8 @@ LAW_JT, LAW_FL = 0, 1
 # ix slots: where the LWR's address tables start in ix (qpos of q, qvel of qd, actuators,
 # qpos/qvel of the rotors; n each), the free joint's qpos/qvel addresses, flags, then the
 # workspace's block offsets (layout._sizes order)
-I_QQ, I_QV, I_ACT, I_FQ, I_FV, I_TQ, I_TV, I_FLEX, I_LAW, I_NCOL, I_NG, I_GROUPS = range(12)
+I_QQ, I_QV, I_ACT, I_FQ, I_FV, I_TQ, I_TV, I_FLEX, I_LAW, I_NCOL, I_NG, I_GROUPS, I_FRIC = range(13)
+# I_FRIC: the address of the Stribeck friction's table (facility.compiled.friction_kernels; 0: none)
 I_BLOCKS = 16
 (B_Q, B_QD, B_TH, B_THD, B_TS, B_TSD, B_K, B_BPOS, B_BQUAT, B_BLIN, B_BANG, B_ROT9, B_QPIN, B_VPIN, B_BROT,
  B_M, B_X, B_JS, B_HS, B_CS, B_LB, B_LS, B_EEP, B_EER, B_EET, B_ERR, B_TAU, B_KP, B_KD, B_DN, B_MINV, B_LIM,
@@ -187,6 +189,8 @@ def actuate_step_into(ws, ix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_
                      _v(ws, ix, B_GGAIN, ng), warn, warn_mask, _v(ws, ix, B_INFO, 4))
     if code >= 0:
         return code
+    if ix[I_FRIC] != 0:  # the Stribeck friction right before the step (facility.plants.base.BasePlant.step)
+        friction_apply(ix[I_FRIC])
     call_void(step_fn, m_addr, d_addr)  # mj_step, by its address (facility.compiled.cfunc)
     last = _v(ws, ix, B_LAST, n)
     for i in range(n):

@@ -3,8 +3,8 @@
 ``reference_cycle(plant, controller, trajectory, supervisor)`` returns a
 ``ReferenceCycle`` when every stage of the run has a compiled form, else the reason it
 has not (the loop then runs the readable stages; the summary's ``cycle`` block says
-which ran and why). Compiled so far: the reference plant without faults or Stribeck
-friction, rigid or flexible joints, the built-in JT and FL laws, the minimum-jerk
+which ran and why). Compiled so far: the reference plant without faults, with or without
+the LWR's Stribeck friction (facility.compiled.friction_kernels), rigid or flexible joints, the built-in JT and FL laws, the minimum-jerk
 reference, the supervisor; with ``arm.tool``, a client (its body, the probe's contact,
 the bumper, the gripper) and a target-relative reference through the contact stages
 (facility.compiled.contact). The Pinocchio calls stay Python calls, the readable
@@ -55,9 +55,13 @@ def reference_cycle(plant, controller, trajectory, supervisor):
         return f"the {plant.name} plant has no compiled cycle yet"
     if supervisor is None:
         return "no supervisor"
-    for what, present in (("faults", plant.faults is not None), ("Stribeck friction", plant._friction is not None)):
-        if present:
-            return f"{what} has no compiled form yet"
+    if plant.faults is not None:
+        return "faults has no compiled form yet"
+    if plant._friction is not None:
+        from facility.friction import StribeckFriction
+
+        if type(plant._friction) is not StribeckFriction or _replaced(plant._friction, ("apply",)) is not None:
+            return "the Stribeck friction's apply is not its own (patched or overridden): the readable stages run it"
     if type(controller) not in (JacobianTransposeController, FeedbackLinearizationController):
         return f"controller {getattr(controller, 'name', type(controller).__name__)!r} is not a built-in law (Python speed)"
     from controllers.relative_trajectory import TargetRelativeTrajectory
@@ -108,6 +112,12 @@ class ReferenceCycle:
         ix[K.I_FQ], ix[K.I_FV] = plant._free_q, plant._free_v
         ix[K.I_FLEX] = int(lwr.flexible)
         ix[K.I_LAW] = K.LAW_FL if self.fl else K.LAW_JT
+        self.friction = None  # facility.compiled.friction_kernels: the arm's Stribeck friction, by its table's address
+        if plant._friction is not None:
+            from facility.compiled.friction_kernels import FrictionTable
+
+            self.friction = FrictionTable(plant._friction, m, d)
+            ix[K.I_FRIC] = self.friction.address
         if lwr.flexible:
             w.set_addresses(K.I_TQ, lwr.th_adr)
             w.set_addresses(K.I_TV, lwr.thd_adr)

@@ -37,7 +37,7 @@ def takes_compiled_cycle(scn) -> bool:
         return (law and getattr(scn, "client", None) is None and scn.arm.tool is None
                 and getattr(scn.trajectory, "relative_to", None) is None
                 and scn.facility.base_integrator == "momentum" and not scn.wrench_feedback)
-    return law and scn.plant == "reference" and scn.arm.friction.model != "stribeck"
+    return law and scn.plant == "reference"  # Stribeck friction too (facility.compiled.friction_kernels)
 
 
 def uses_contact_stages(scn) -> bool:
