@@ -176,9 +176,9 @@ _CONTACT_CASES = {
     "contact_push_flex_fl": ("contact_push_sim", {"duration_s": 3.2, "arm.joints": "flexible",
                                                   "controller.type": "feedback_linearization"}),
     "bounce": ("bounce_1d_sim", {"duration_s": 1.0}),
-    # the hold at capture (controllers/capture_hold.py, on by default with a gripper) has no compiled form yet:
-    # off here, so that the compiled capture stage is compared; with it the run falls back (the next test)
-    "capture": ("capture_tumbling_sim", {"duration_s": 6.6, "trajectory.hold_at_capture": False}),
+    # with the hold at capture (controllers/capture_hold.py, on by default with a gripper): 130 rows held after 6.47 s
+    "capture": ("capture_tumbling_sim", {"duration_s": 6.6}),
+    "capture_no_hold": ("capture_tumbling_sim", {"duration_s": 6.6, "trajectory.hold_at_capture": False}),
     # the facility's arm on the orbit's plant, as the truth of contact_push_hil runs it: flexible joints, Stribeck
     "contact_push_flex_stribeck": ("contact_push_sim", {"duration_s": 3.2, "arm.joints": "flexible", **_STRIBECK}),
     "tool_only": ("hil_jt_tool_push", {"duration_s": 2.5, "plant": "reference", "faults": []}),  # its own Stribeck
@@ -197,12 +197,48 @@ def test_contact_stages_on_the_compiled_cycle_give_the_readable_trace_bit_for_bi
         assert a["in_contact"].sum() > 100 and np.abs(a["contact_fx"]).max() > 1.0
     elif case == "bounce":
         assert np.abs(a["bumper_fx"]).max() > 10.0 and a["client_linvel_x"][-1] > 0.0  # pushed back: it bounced
-    elif case == "capture":
+    elif case.startswith("capture"):
         assert a["gripper_closed"][-1] == 1.0 and a["gripper_closed"][0] == 0.0
+        if case == "capture":
+            _assert_held_in_the_satellite_frame(a)
     else:
         assert "contact_fx" in a and "client_pos_x" not in a
     for key in ("contact", "energy"):  # what the summary reads back from the readable objects (impulse, capture)
         assert s_r.get(key) == s_c.get(key), key
+
+
+def _quat_matrix(w, x, y, z):
+    """Rotation matrices (n, 3, 3) of unit quaternions (wxyz columns), written out (independent of the code's)."""
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+                     np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+                     np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], -2)
+
+
+def _assert_held_in_the_satellite_frame(a: dict) -> None:
+    """From the closing row on, the reference is one fixed pose in the satellite's frame (the hold, capture_hold.py),
+    the tool's own pose at the latching row (zero position error there), while it moved inertially before."""
+    k = int(np.argmax(a["gripper_closed"] == 1.0))
+    R_b = _quat_matrix(*(a[f"base_quat_{c}"] for c in "wxyz"))
+    p_b = np.stack([a[f"base_pos_{c}"] for c in "xyz"], -1)
+    p_r = np.stack([a[f"ref_pos_{c}"] for c in "xyz"], -1)
+    p_e = np.stack([a[f"ee_pos_{c}"] for c in "xyz"], -1)
+    rel = np.einsum("nji,nj->ni", R_b, p_r - p_b)  # R_b^T (p_ref - p_base)
+    assert np.abs(rel[k:] - rel[k]).max() < 1e-9  # held in the satellite frame
+    assert np.abs(rel[k - 100:k] - rel[k]).max() > 1e-4  # and not before: it followed the handle
+    assert np.abs(p_r[k] - p_e[k]).max() < 1e-12  # latched at the tool's measured pose
+
+
+def test_the_compiled_held_frame_is_pinocchios_quaternion_matrix_bit_for_bit():
+    from controllers.free_floating import quat_wxyz_to_matrix
+    from facility.compiled.contact_kernels import quat_wxyz_to_matrix_into
+
+    rng = np.random.default_rng(7)
+    R = np.zeros((3, 3))
+    for i in range(20000):  # unit quaternions as MuJoCo keeps them (and off-unit ones: the normalization too)
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q) if i % 2 else 1.0
+        quat_wxyz_to_matrix_into(q, R)
+        assert np.array_equal(R, quat_wxyz_to_matrix(q)), q
 
 
 def test_a_safety_stop_in_contact_on_the_compiled_cycle_is_the_readable_one(tmp_path):
@@ -232,10 +268,14 @@ def test_contact_runs_without_a_compiled_form_fall_back_and_say_why(monkeypatch)
     s = run_scenario(load_scenario(SCENARIO_DIR / "contact_push_sim.yaml", {"duration_s": 0.01}), None,
                      handle_sigint=False)
     assert s["cycle"]["path"] == "readable" and "ClientIO.sample is not its own" in s["cycle"]["why_readable"]
-    # the hold at capture (on by default with a gripper) is not compiled yet: the capture runs readable and says so
+    monkeypatch.undo()
+    from controllers.capture_hold import HoldAtCapture
+
+    original_latch = HoldAtCapture._latch
+    monkeypatch.setattr(HoldAtCapture, "_latch", lambda *a: original_latch(*a))
     s = run_scenario(load_scenario(SCENARIO_DIR / "capture_tumbling_sim.yaml", {"duration_s": 0.01}), None,
                      handle_sigint=False)
-    assert s["cycle"]["path"] == "readable" and "HoldAtCapture" in s["cycle"]["why_readable"]
+    assert s["cycle"]["path"] == "readable" and "HoldAtCapture._latch is not its own" in s["cycle"]["why_readable"]
 
 
 def test_the_contact_kernels_mujoco_constants_and_the_time_view_are_mujocos():

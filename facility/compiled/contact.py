@@ -7,7 +7,9 @@ free-motion workspace. The readable objects (ClientIO, Bumper, Gripper) stay the
 reference implementation: their arrays become views of the compiled workspace, so what
 the summary reads from them (the contact impulse, the bumper's state) and what a
 controlled stop continues from is what the compiled pass computed; ``Gripper.close`` is
-their own, called once, on the cycle the condition holds.
+their own, called once, on the cycle the condition holds; so is the hold at capture's latch
+(HoldAtCapture.sample on the closing cycle, ReferenceCycle.latch), and the held reference after
+it is compiled (contact_kernels.task_held_into).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import numpy as np
 
 from facility.compiled import contact_kernels as CK
 
-__all__ = ["ContactStages", "contact_reason"]
+__all__ = ["ContactStages", "contact_reason", "hold_reason"]
 
 _STAGES = {"ClientIO": ("sample", "record"), "Bumper": ("sample", "apply", "record", "reset"),
            "Gripper": ("update", "close", "distance_speed")}
@@ -50,6 +52,20 @@ def contact_reason(plant, trajectory, replaced) -> str | None:
             name = replaced(obj, names)
             if name is not None:
                 return f"{type(obj).__name__}.{name} is not its own (patched or overridden): the readable stages run it"
+    return None
+
+
+def hold_reason(plant, hold, replaced) -> str | None:
+    """Why this run's hold at capture (controllers.capture_hold.HoldAtCapture) has no compiled form (None: it has
+    one): its grasp signal must be the plant's gripper and its frame the servicer's measured satellite frame
+    (facility.build.hold_at_capture) or none (inertial); its latch stays the readable object's own call."""
+    closed = hold.closed
+    if getattr(closed, "__self__", None) is not plant or getattr(closed, "__func__", None) is not type(plant).gripper_closed:
+        return "the hold at capture's grasp signal is not the plant's gripper_closed"
+    frame = hold.frame
+    if frame is not None and (getattr(frame, "__module__", "") != "facility.build"
+                              or getattr(frame, "__qualname__", "") != "hold_at_capture.<locals>.satellite_frame"):
+        return "the hold at capture is held in a frame other than the servicer's satellite frame (facility.build)"
     return None
 
 
@@ -111,6 +127,8 @@ class ContactStages:
             cws[CK.CW_COLS + 20] = 1.0 if g.closed else 0.0
         self.probe = int(cix[CK.CX_PROBE]) >= 0
         self.pending, self.due = False, False  # defer / after
+        self.hold = None  # set_hold: the hold at capture (latch_due: it latches this cycle; held: latched)
+        self.latch_due, self.held = False, False
         self.m, self.d = m, d
         self.m_addr, self.d_addr = m._address, d._address
         from facility.compiled.cfunc import address_of
@@ -156,6 +174,21 @@ class ContactStages:
             self.gripper.close(self.m, self.d, self.d.time)
             self.cix[CK.CX_CLOSED] = 1
             self.cws[CK.CW_COLS + 20] = 1.0
+            self.latch_due = self.hold is not None and not self.held  # the hold latches at this cycle's reference
+
+    def set_hold(self, hold) -> None:
+        """The run's hold at capture (controllers.capture_hold.HoldAtCapture, hold_reason passed)."""
+        self.hold = hold
+        self.cix[CK.CX_HOLD] = CK.HOLD_INERTIAL if hold.frame is None else CK.HOLD_SATELLITE
+        if hold.latched_t_s is not None:  # latched already (a gripper closed before the run)
+            self.latched(hold)
+
+    def latched(self, hold) -> None:
+        """After the readable latch (HoldAtCapture._latch): its held pose into the workspace, held from now on."""
+        self.cws[CK.CW_HPOS:CK.CW_HPOS + 3] = hold.held_pos_m
+        self.cws[CK.CW_HROT:CK.CW_HROT + 9] = hold.held_rot.ravel()
+        self.cix[CK.CX_LATCHED] = 1
+        self.latch_due, self.held = False, True
 
     def sync(self) -> None:
         """The readable objects' scalars (their arrays are the workspace's views)."""

@@ -15,6 +15,11 @@ on the same numbers in the same order (tests/test_compiled_cycle.py compares the
 * ``contacts_into``, ClientIO.sample's loop over MuJoCo's contacts: called by the cycle's
   Python glue only when ``data.ncon`` > 0, with the bindings' views of the contact array
   (their layout is the bindings' business, not assumed here);
+* ``task_held_into``: the hold at capture after its latching cycle (controllers/capture_hold.py
+  HoldAtCapture.sample: the held pose composed with the satellite's measured pose and twist,
+  zero relative twist and acceleration), then the tool's pose, twist and error as task_into.
+  The latch itself (the tool's measured pose, once) is the readable HoldAtCapture's, called
+  by the cycle's Python glue on the cycle the gripper closes (facility.compiled.contact);
 * ``task_relative_into``: the target-relative reference (controllers/relative_trajectory.py:
   the relative minimum-jerk sample composed with the handle's pose and twist), the tool's
   pose and twist and the pose error, as kernels.task_into.
@@ -38,11 +43,15 @@ from facility.client.bumper import bumper_wrench_into
 from facility.compiled import kernels as K
 from facility.compiled.cfunc import call_void
 
-__all__ = ["contact_step_into", "client_sense_into", "contacts_into", "task_relative_into", "CW_SIZE", "CX_SIZE"]
+__all__ = ["contact_step_into", "client_sense_into", "contacts_into", "task_relative_into", "task_held_into",
+           "quat_wxyz_to_matrix_into", "CW_SIZE", "CX_SIZE"]
 
 # cix slots
 (CX_NEXTRA, CX_COL0, CX_CLIENT, CX_QA, CX_VA, CX_PROBE, CX_PLATE, CX_TOOLSITE, CX_BUMPER, CX_BODY, CX_GRIPPER,
- CX_CLOSED, CX_S1, CX_S2, CX_HANDLE, CX_TOOLCOLS, CX_BYTIME, CX_BYDIST, CX_SIZE) = range(19)
+ CX_CLOSED, CX_S1, CX_S2, CX_HANDLE, CX_TOOLCOLS, CX_BYTIME, CX_BYDIST, CX_HOLD, CX_LATCHED, CX_SIZE) = range(21)
+# CX_HOLD: the hold at capture (controllers/capture_hold.py): 0 none, HOLD_SATELLITE (held in the servicer's
+# measured satellite frame), HOLD_INERTIAL (its ``frame`` None); CX_LATCHED: 1 from the latching cycle on
+HOLD_SATELLITE, HOLD_INERTIAL = 1, 2
 N_CLIENT = 21  # len(facility.client.client_io.CLIENT_CHANNELS): pos 3, quat 4, linvel 3, angvel 3, wrench 6, in_contact, gripper_closed
 N_BUMPER = 7  # len(facility.client.bumper.BUMPER_CHANNELS)
 # cws blocks (offsets; sizes in the comments)
@@ -69,7 +78,11 @@ CW_RPOS = 104      # 3: the relative reference: position (target axes)
 CW_RROT = 107      # 9: rotation
 CW_RTW = 116       # 6: twist
 CW_RACC = 122      # 6: acceleration
-CW_SIZE = 128
+CW_HPOS = 128      # 3: HoldAtCapture.held_pos_m (in the held frame)
+CW_HROT = 131      # 9: HoldAtCapture.held_rot
+CW_FROT = 140      # 9: the held frame's rotation (the satellite's, quat_wxyz_to_matrix of the measured quaternion)
+CW_ZERO6 = 149     # 6: zeros (the held reference's relative twist and acceleration)
+CW_SIZE = 155
 
 _OBJ_XBODY, _OBJ_SITE = 2, 6  # mujoco.mjtObj.mjOBJ_XBODY, mjOBJ_SITE (checked in tests/test_compiled_cycle.py)
 
@@ -230,3 +243,59 @@ def contact_step_into(ws, ix, cws, cix, qpos, qvel, ctrl, row, warn, warn_mask, 
     due = client_sense_into(cws, cix, qpos, qvel, xpos, xmat, xipos, site_xpos, site_xmat, time_v, m_addr, d_addr,
                             cfn[1], cfn[2])
     return -1 - due
+
+
+@njit(cache=True)
+def quat_wxyz_to_matrix_into(quat, rot):
+    """controllers.free_floating.quat_wxyz_to_matrix (``pin.Quaternion(w, x, y, z).normalized().matrix()``) in
+    Eigen's own operations and order: the squared norm as its 2-wide packets sum it, (x^2 + z^2) + (y^2 + w^2),
+    each coefficient divided by its square root, then Quaternion::toRotationMatrix. ``rot`` (3x3) receives R.
+    (tests/test_compiled_cycle.py checks it bit for bit against Pinocchio on random quaternions.)"""
+    w0, x0, y0, z0 = quat[0], quat[1], quat[2], quat[3]
+    nrm = np.sqrt((x0 * x0 + z0 * z0) + (y0 * y0 + w0 * w0))
+    w, x, y, z = w0 / nrm, x0 / nrm, y0 / nrm, z0 / nrm
+    tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
+    twx, twy, twz = tx * w, ty * w, tz * w
+    txx, txy, txz = tx * x, ty * x, tz * x
+    tyy, tyz, tzz = ty * y, tz * y, tz * z
+    rot[0, 0] = 1.0 - (tyy + tzz)
+    rot[0, 1] = txy - twz
+    rot[0, 2] = txz + twy
+    rot[1, 0] = txy + twz
+    rot[1, 1] = 1.0 - (txx + tzz)
+    rot[1, 2] = tyz - twx
+    rot[2, 0] = txz - twy
+    rot[2, 1] = tyz + twx
+    rot[2, 2] = 1.0 - (txx + tyy)
+
+
+@njit(cache=True)
+def task_held_into(ws, ix, cws, cix, J, oMf):
+    """kernels.task_into with the hold at capture latched (HoldAtCapture.sample after ``_latch``): the held pose
+    (CW_HPOS, CW_HROT) composed with the satellite's measured pose and twist (its ``frame``: base position,
+    quat_wxyz_to_matrix of the base quaternion, linear and angular velocity, inertial) at zero relative twist and
+    acceleration (controllers.relative_trajectory.compose_into), or held inertial (HOLD_INERTIAL)."""
+    ref_pos, ref_rot = K._v(ws, ix, K.B_RPOS, 3), K._m(ws, ix, K.B_RROT, 3, 3)
+    ref_tw, ref_acc = K._v(ws, ix, K.B_RTW, 6), K._v(ws, ix, K.B_RACC, 6)
+    h_pos, h_rot = cws[CW_HPOS:CW_HPOS + 3], cws[CW_HROT:CW_HROT + 9].reshape((3, 3))
+    if cix[CX_HOLD] == HOLD_INERTIAL:
+        for i in range(3):
+            ref_pos[i] = h_pos[i]
+            for k in range(3):
+                ref_rot[i, k] = h_rot[i, k]
+        for i in range(6):
+            ref_tw[i] = 0.0
+            ref_acc[i] = 0.0
+    else:
+        R_f = cws[CW_FROT:CW_FROT + 9].reshape((3, 3))
+        quat_wxyz_to_matrix_into(K._v(ws, ix, K.B_BQUAT, 4), R_f)
+        zero6 = cws[CW_ZERO6:CW_ZERO6 + 6]
+        compose_into(K._v(ws, ix, K.B_BPOS, 3), R_f, K._v(ws, ix, K.B_BLIN, 3), K._v(ws, ix, K.B_BANG, 3), h_pos,
+                     h_rot, zero6, zero6, ref_pos, ref_rot, ref_tw, ref_acc)
+    ee_pos, ee_rot = K._v(ws, ix, K.B_EEP, 3), K._m(ws, ix, K.B_EER, 3, 3)
+    for i in range(3):
+        ee_pos[i] = oMf[i, 3]
+        for k in range(3):
+            ee_rot[i, k] = oMf[i, k]
+    np.dot(J, K._v(ws, ix, K.B_VPIN, J.shape[1]), K._v(ws, ix, K.B_EET, 6))
+    pose_error_into(ee_pos, ee_rot, ref_pos, ref_rot, K._v(ws, ix, K.B_ERR, 6))

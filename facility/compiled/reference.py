@@ -5,7 +5,7 @@
 has not (the loop then runs the readable stages; the summary's ``cycle`` block says
 which ran and why). Compiled so far: the reference plant without faults, with or without
 the LWR's Stribeck friction (facility.compiled.friction_kernels), rigid or flexible joints, the built-in JT and FL laws, the minimum-jerk
-reference, the supervisor; with ``arm.tool``, a client (its body, the probe's contact,
+reference (and the hold at capture around it), the supervisor; with ``arm.tool``, a client (its body, the probe's contact,
 the bumper, the gripper) and a target-relative reference through the contact stages
 (facility.compiled.contact). The Pinocchio calls stay Python calls, the readable
 controller's: computeAllTerms, updateFramePlacement, getFrameJacobian (and, for FL,
@@ -64,16 +64,26 @@ def reference_cycle(plant, controller, trajectory, supervisor):
             return "the Stribeck friction's apply is not its own (patched or overridden): the readable stages run it"
     if type(controller) not in (JacobianTransposeController, FeedbackLinearizationController):
         return f"controller {getattr(controller, 'name', type(controller).__name__)!r} is not a built-in law (Python speed)"
+    from controllers.capture_hold import HoldAtCapture
     from controllers.relative_trajectory import TargetRelativeTrajectory
-    from facility.compiled.contact import contact_reason
+    from facility.compiled.contact import contact_reason, hold_reason
 
-    if type(trajectory) not in (MinimumJerkTrajectory, TargetRelativeTrajectory):
-        return f"reference {type(trajectory).__name__} has no compiled form yet"
-    why = contact_reason(plant, trajectory, _replaced)
+    hold_stages = ()
+    if type(trajectory) is HoldAtCapture:  # the hold at capture around the waypoints' reference
+        why = hold_reason(plant, trajectory, _replaced)
+        if why is not None:
+            return why
+        hold_stages = ((trajectory, ("sample", "_latch")), (plant, ("gripper_closed", "servicer_state")))
+        inner = trajectory.inner
+    else:
+        inner = trajectory
+    if type(inner) not in (MinimumJerkTrajectory, TargetRelativeTrajectory):
+        return f"reference {type(inner).__name__} has no compiled form yet"
+    why = contact_reason(plant, inner, _replaced)
     if why is not None:
         return why
     for obj, names in ((plant, _PLANT_STAGES), (controller, _CONTROLLER_STAGES), (controller.model, ("update",)),
-                       (trajectory, ("sample",))):
+                       (inner, ("sample",))) + hold_stages:
         name = _replaced(obj, names)
         if name is not None:
             return f"{type(obj).__name__}.{name} is not its own (patched or overridden): the readable stages run it"
@@ -143,8 +153,11 @@ class ReferenceCycle:
         # by address (facility.compiled.cfunc): a ctypes function object as an argument costs ~2 us of dispatch
         self.step_fn, self.quat2mat = address_of(mj_step_fn()), address_of(mju_quat2mat_fn())
         self.m_addr, self.d_addr = m._address, d._address
-        self.relative = hasattr(trajectory, "relative")  # controllers.relative_trajectory.TargetRelativeTrajectory
-        self.traj = pack_trajectory(trajectory.relative if self.relative else trajectory)
+        # the hold at capture (controllers.capture_hold.HoldAtCapture): its inner reference runs until the latch
+        self.hold = trajectory if hasattr(trajectory, "inner") else None
+        inner = trajectory if self.hold is None else trajectory.inner
+        self.relative = hasattr(inner, "relative")  # controllers.relative_trajectory.TargetRelativeTrajectory
+        self.traj = pack_trajectory(inner.relative if self.relative else inner)
         self._zeros_nv = np.zeros(fm.model.nv)
         self.cycle_us_column = 55 + (14 if lwr.flexible else 0)  # the row's first column after the readable ones
         self.contact = None  # facility.compiled.contact: a client, arm.tool or a target-relative reference
@@ -152,6 +165,8 @@ class ReferenceCycle:
             from facility.compiled.contact import ContactStages
 
             self.contact = ContactStages(plant, self.cycle_us_column, self.relative)
+            if self.hold is not None and plant.gripper is not None:  # without a gripper the hold never latches
+                self.contact.set_hold(self.hold)
             self.cycle_us_column += self.contact.n_extra
         self.n_extra = 0 if self.contact is None else self.contact.n_extra
 
@@ -181,6 +196,19 @@ class ReferenceCycle:
             self.contact.sync()
         if row_code is not None:
             self.supervisor.info[:] = b(K.B_INFO)
+
+    def latch(self, t_s: float) -> None:
+        """The hold at capture's latching cycle (the gripper closed at this cycle's sensing): the readable
+        HoldAtCapture.sample at ``t_s``, on this cycle's state as the readable base_state leaves it for
+        ``plant.servicer_state`` (the tool's measured pose, once), then its held pose into the contact workspace."""
+        from controllers.free_floating import ServicerState
+
+        b = self.w.block
+        self.plant._state = ServicerState(base_pos_m=b(K.B_BPOS).copy(), base_quat_wxyz=b(K.B_BQUAT).copy(),
+                                          base_lin_vel_mps=b(K.B_BLIN).copy(), base_ang_vel_radps=b(K.B_BANG).copy(),
+                                          q_rad=b(K.B_Q).copy(), qd_radps=b(K.B_QD).copy())
+        self.hold.sample(t_s)
+        self.contact.latched(self.hold)
 
     @property
     def last_tau(self) -> np.ndarray:
@@ -275,7 +303,8 @@ class ReferenceCycle:
         site_xpos, site_xmat, time_v, cfn = cs.site_xpos, cs.site_xmat, cs.time_v, cs.cfn
         traj, relative, fl = self.traj, self.relative, self.fl
         all_terms, placement, jacobian = pin.computeAllTerms, pin.updateFramePlacement, pin.getFrameJacobian
-        task, task_rel, finish = K.task_into, CK.task_relative_into, CK.contact_step_into
+        task, task_rel, task_held, finish = K.task_into, CK.task_relative_into, CK.task_held_into, CK.contact_step_into
+        latch = self.latch
         zeros_nv = self._zeros_nv
         fk, acc = pin.forwardKinematics, pin.getFrameClassicalAcceleration
         data, probe = cs.d, cs.probe
@@ -284,6 +313,8 @@ class ReferenceCycle:
         def step(t_s, row):
             if cs.pending:  # this cycle's contacts or the gripper's closing (ContactStages.defer)
                 cs.after()
+                if cs.latch_due:  # the gripper closed now: the hold at capture latches (HoldAtCapture._latch)
+                    latch(t_s)
             if marks is not None:
                 marks[0] = perf()
             all_terms(pm, pd, q_pin, v_pin)
@@ -295,7 +326,9 @@ class ReferenceCycle:
             if marks is not None:
                 marks[1] = perf()
             reduce_free_floating(M_pin, nle, J, M, X, J_star, H_star, C_star, L_b, L_s)
-            if relative:
+            if cs.held:
+                task_held(ws, ix, cws, cix, J, H)
+            elif relative:
                 task_rel(ws, ix, cws, cix, J, H, traj, t_s, site_xpos, site_xmat)
             else:
                 task(ws, ix, J, H, traj, t_s)
