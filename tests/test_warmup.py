@@ -87,6 +87,29 @@ def test_the_compiled_contact_stages_are_warmed_up_only_for_the_runs_that_have_t
     assert not uses_contact_stages(load_scenario(SCENARIO_DIR / "paper_sim_jt.yaml"))
 
 
+@pytest.mark.parametrize("name, update", [
+    # the gripper closes at 6.47 s: the hold at capture latches (a Python call) and the held reference is compiled
+    ("capture_tumbling_sim", {"duration_s": 6.6}),
+    # the truth of paper_hil_jt: the facility's arm (flexible joints, Stribeck friction) on the orbit's plant
+    ("paper_sim_jt", {"duration_s": 0.3, "arm.joints": "flexible", "arm.friction.model": "stribeck",
+                      "arm.friction.coulomb_Nm": [0.5] * 7}),
+    ("paper_sim_jt", {"duration_s": 0.3, "arm.friction.model": "stribeck", "arm.friction.coulomb_Nm": [0.5] * 7}),
+])
+def test_the_hold_at_capture_and_the_stribeck_friction_compile_nothing_in_the_compiled_run(name, update):
+    probe = _PROBE.replace('{"duration_s": 0.06}', json.dumps(update)).replace(
+        "facility.run.run_scenario(scn, None, handle_sigint=False)",
+        "s = facility.run.run_scenario(scn, None, handle_sigint=False)\nassert s['cycle'] == {'path': 'compiled'}, s['cycle']")
+    proc = subprocess.run([sys.executable, "-c", probe, str(SCENARIO_DIR / f"{name}.yaml")], cwd=REPO,
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    sigs = json.loads(proc.stdout.strip().splitlines()[-1])
+    before, after = sigs["before"], sigs["after"]
+    grown = {k: v[len(before.get(k, [])):] for k, v in after.items() if len(v) > len(before.get(k, []))}
+    assert not grown, f"compiled inside the run: {grown}"
+    if name.startswith("capture"):
+        assert after["facility.compiled.contact_kernels.task_held_into"]
+
+
 def test_a_cold_cache_is_announced_before_the_compile_starts(monkeypatch):
     scn = load_scenario(SCENARIO_DIR / "paper_sim_jt.yaml")
     order = []

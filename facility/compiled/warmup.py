@@ -64,7 +64,7 @@ def dispatchers(kind: str = "reference", contact: bool = False) -> list:
     if contact:
         from facility.compiled import contact_kernels as CK
 
-        out += [CK.contact_step_into, CK.client_sense_into, CK.contacts_into, CK.task_relative_into]
+        out += [CK.contact_step_into, CK.client_sense_into, CK.contacts_into, CK.task_relative_into, CK.task_held_into]
     return out
 
 
@@ -274,3 +274,7 @@ def warm_up_contact() -> None:
     traj = np.array([0.0, 1.0, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1])
     cix[CK.CX_HANDLE] = 0
     CK.task_relative_into(w.ws, w.ix, cws, cix, J, np.eye(4), traj, 0.0, site_xpos, site_xmat)
+    cws[CK.CW_HROT:CK.CW_HROT + 9] = np.eye(3).ravel()
+    for mode in (CK.HOLD_SATELLITE, CK.HOLD_INERTIAL):  # the hold at capture after its latch (one specialization)
+        cix[CK.CX_HOLD] = mode
+        CK.task_held_into(w.ws, w.ix, cws, cix, J, np.eye(4))
