@@ -310,3 +310,20 @@ def test_a_c_function_called_by_its_address_is_the_bindings_call():
         _object_velocity(address_of(mj_object_velocity_fn()), m._address, d._address, int(objtype), objid, got)
         mujoco.mj_objectVelocity(m, d, objtype, objid, want, 0)
         assert np.array_equal(got, want) and np.any(want != 0.0)
+
+
+@pytest.mark.parametrize("name", ["paper_hil_jt", "contact_push_hil", "capture_tumbling_hil"])
+def test_the_orbit_truth_of_a_facility_run_takes_the_compiled_cycle(name, tmp_path):
+    """The truth (facility/truth: the facility's arm, flexible joints and Stribeck friction, on the orbit's plant; the
+    hold at capture with a gripper) has every stage compiled: RUN/truth/summary.json says so."""
+    import json
+
+    from facility.truth.run import run_truth
+
+    scn = load_scenario(SCENARIO_DIR / f"{name}.yaml", {"duration_s": 0.3})
+    summary = run_scenario(scn, tmp_path, handle_sigint=False, viewer_mode="none")
+    warmup.ensure_warm("reference", True)  # as a warm cache leaves it (a cold one: readable, compiled in the background)
+    run_truth(scn, tmp_path, summary)
+    truth = json.loads((tmp_path / "truth" / "summary.json").read_text())
+    assert truth["cycle"] == {"path": "compiled"}, truth["cycle"]
+    assert summary["truth"]["cycle"] == "compiled"
