@@ -154,6 +154,16 @@ def test_a_patched_stage_keeps_the_run_readable(monkeypatch):
     assert s["cycle"]["path"] == "readable" and "torque is not its own" in s["cycle"]["why_readable"]
 
 
+def test_a_patched_friction_keeps_the_run_readable(monkeypatch):
+    from facility.friction import StribeckFriction
+
+    original = StribeckFriction.apply
+    monkeypatch.setattr(StribeckFriction, "apply", lambda *a: original(*a))
+    s = run_scenario(load_scenario(SCENARIO_DIR / "paper_sim_jt.yaml", {"duration_s": 0.01, **_STRIBECK}), None,
+                     handle_sigint=False)
+    assert s["cycle"]["path"] == "readable" and "Stribeck friction's apply" in s["cycle"]["why_readable"]
+
+
 def test_first_run_on_a_cold_cache_is_readable_and_compiles_in_the_background(monkeypatch):
     spawned = []
     monkeypatch.setattr(warmup, "_STATE", {"warmed": False})
