@@ -101,6 +101,25 @@ def test_compiled_cycle_gives_the_readable_trace_bit_for_bit(name, tmp_path):
     _assert_same(a, b)
 
 
+# The facility's arm on the orbit's plant (what the truth of paper_hil_jt runs): its Stribeck friction (coulomb from
+# paper_hil_jt.yaml), rigid joints (M^-1 rows by mj_solveM) and flexible ones (the rotors' diagonal of M).
+_STRIBECK = {"arm.friction.model": "stribeck", "arm.friction.coulomb_Nm": [0.55, 0.87, 0.64, 1.28, 0.84, 0.30, 0.56],
+             "arm.friction.viscous_Nms_per_rad": [1.0, 1.0, 0.5, 0.5, 0.3, 0.1, 0.1]}
+
+
+@pytest.mark.parametrize("joints", ["rigid", "flexible"])
+def test_compiled_cycle_with_stribeck_friction_gives_the_readable_trace_bit_for_bit(joints, tmp_path):
+    upd = {"duration_s": 2.5, "arm.joints": joints, **_STRIBECK}
+    s_r, a = _trace("paper_sim_jt", "readable", tmp_path, **upd)
+    s_c, b = _trace("paper_sim_jt", "compiled", tmp_path, **upd)
+    assert s_c["cycle"] == {"path": "compiled"} and s_r["status"] == s_c["status"] == "ok"
+    assert np.ptp(a["ee_pos_x"]) > 1e-3  # the move started (friction holds it back: 1.3 mm by 2.5 s, rigid)
+    _assert_same(a, b)
+    # the friction acted: without it the same run's joints move differently
+    s_0, z = _trace("paper_sim_jt", "compiled", tmp_path / "nofric", duration_s=2.5, **{"arm.joints": joints})
+    assert not np.array_equal(a["tau_cmd_1"], z["tau_cmd_1"])
+
+
 def test_a_safety_stop_on_the_compiled_cycle_is_the_readable_one(tmp_path):
     # 0.1 mm of tracking error stops the move (it reaches 0.26 mm by 2.5 s); the controlled stop then runs the readable stages.
     upd = {"duration_s": 2.5, "safety.max_tracking_error_m": 1e-4}
@@ -135,6 +154,16 @@ def test_a_patched_stage_keeps_the_run_readable(monkeypatch):
     assert s["cycle"]["path"] == "readable" and "torque is not its own" in s["cycle"]["why_readable"]
 
 
+def test_a_patched_friction_keeps_the_run_readable(monkeypatch):
+    from facility.friction import StribeckFriction
+
+    original = StribeckFriction.apply
+    monkeypatch.setattr(StribeckFriction, "apply", lambda *a: original(*a))
+    s = run_scenario(load_scenario(SCENARIO_DIR / "paper_sim_jt.yaml", {"duration_s": 0.01, **_STRIBECK}), None,
+                     handle_sigint=False)
+    assert s["cycle"]["path"] == "readable" and "Stribeck friction's apply" in s["cycle"]["why_readable"]
+
+
 def test_first_run_on_a_cold_cache_is_readable_and_compiles_in_the_background(monkeypatch):
     spawned = []
     monkeypatch.setattr(warmup, "_STATE", {"warmed": False})
@@ -150,18 +179,19 @@ def test_first_run_on_a_cold_cache_is_readable_and_compiles_in_the_background(mo
 # ------------------------------------------------------------------ the contact stages (facility.compiled.contact)
 # Each case runs through the stage it exercises: contact_push_sim's probe touches the plate at 2.67 s (3.2 s: 530
 # rows in contact), bounce_1d_sim's client meets the bumper at ~0.2 s, capture_tumbling_sim's gripper closes at
-# 6.47 s, and the tool alone (hil_jt_tool_push on the orbit's plant, without its fault and Stribeck friction,
-# which have no compiled form) carries its 7 truth columns.
+# 6.47 s, and the tool alone (hil_jt_tool_push on the orbit's plant, without its fault, which has no compiled form,
+# with its Stribeck friction) carries its 7 truth columns.
 _CONTACT_CASES = {
     "contact_push": ("contact_push_sim", {"duration_s": 3.2}),
     "contact_push_flex_fl": ("contact_push_sim", {"duration_s": 3.2, "arm.joints": "flexible",
                                                   "controller.type": "feedback_linearization"}),
     "bounce": ("bounce_1d_sim", {"duration_s": 1.0}),
-    # the hold at capture (controllers/capture_hold.py, on by default with a gripper) has no compiled form yet:
-    # off here, so that the compiled capture stage is compared; with it the run falls back (the next test)
-    "capture": ("capture_tumbling_sim", {"duration_s": 6.6, "trajectory.hold_at_capture": False}),
-    "tool_only": ("hil_jt_tool_push", {"duration_s": 2.5, "plant": "reference", "faults": [],
-                                       "arm.friction.model": "mujoco_frictionloss"}),
+    # with the hold at capture (controllers/capture_hold.py, on by default with a gripper): 130 rows held after 6.47 s
+    "capture": ("capture_tumbling_sim", {"duration_s": 6.6}),
+    "capture_no_hold": ("capture_tumbling_sim", {"duration_s": 6.6, "trajectory.hold_at_capture": False}),
+    # the facility's arm on the orbit's plant, as the truth of contact_push_hil runs it: flexible joints, Stribeck
+    "contact_push_flex_stribeck": ("contact_push_sim", {"duration_s": 3.2, "arm.joints": "flexible", **_STRIBECK}),
+    "tool_only": ("hil_jt_tool_push", {"duration_s": 2.5, "plant": "reference", "faults": []}),  # its own Stribeck
 }
 
 
@@ -177,12 +207,48 @@ def test_contact_stages_on_the_compiled_cycle_give_the_readable_trace_bit_for_bi
         assert a["in_contact"].sum() > 100 and np.abs(a["contact_fx"]).max() > 1.0
     elif case == "bounce":
         assert np.abs(a["bumper_fx"]).max() > 10.0 and a["client_linvel_x"][-1] > 0.0  # pushed back: it bounced
-    elif case == "capture":
+    elif case.startswith("capture"):
         assert a["gripper_closed"][-1] == 1.0 and a["gripper_closed"][0] == 0.0
+        if case == "capture":
+            _assert_held_in_the_satellite_frame(a)
     else:
         assert "contact_fx" in a and "client_pos_x" not in a
     for key in ("contact", "energy"):  # what the summary reads back from the readable objects (impulse, capture)
         assert s_r.get(key) == s_c.get(key), key
+
+
+def _quat_matrix(w, x, y, z):
+    """Rotation matrices (n, 3, 3) of unit quaternions (wxyz columns), written out (independent of the code's)."""
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+                     np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+                     np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], -2)
+
+
+def _assert_held_in_the_satellite_frame(a: dict) -> None:
+    """From the closing row on, the reference is one fixed pose in the satellite's frame (the hold, capture_hold.py),
+    the tool's own pose at the latching row (zero position error there), while it moved inertially before."""
+    k = int(np.argmax(a["gripper_closed"] == 1.0))
+    R_b = _quat_matrix(*(a[f"base_quat_{c}"] for c in "wxyz"))
+    p_b = np.stack([a[f"base_pos_{c}"] for c in "xyz"], -1)
+    p_r = np.stack([a[f"ref_pos_{c}"] for c in "xyz"], -1)
+    p_e = np.stack([a[f"ee_pos_{c}"] for c in "xyz"], -1)
+    rel = np.einsum("nji,nj->ni", R_b, p_r - p_b)  # R_b^T (p_ref - p_base)
+    assert np.abs(rel[k:] - rel[k]).max() < 1e-9  # held in the satellite frame
+    assert np.abs(rel[k - 100:k] - rel[k]).max() > 1e-4  # and not before: it followed the handle
+    assert np.abs(p_r[k] - p_e[k]).max() < 1e-12  # latched at the tool's measured pose
+
+
+def test_the_compiled_held_frame_is_pinocchios_quaternion_matrix_bit_for_bit():
+    from controllers.free_floating import quat_wxyz_to_matrix
+    from facility.compiled.contact_kernels import quat_wxyz_to_matrix_into
+
+    rng = np.random.default_rng(7)
+    R = np.zeros((3, 3))
+    for i in range(20000):  # unit quaternions as MuJoCo keeps them (and off-unit ones: the normalization too)
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q) if i % 2 else 1.0
+        quat_wxyz_to_matrix_into(q, R)
+        assert np.array_equal(R, quat_wxyz_to_matrix(q)), q
 
 
 def test_a_safety_stop_in_contact_on_the_compiled_cycle_is_the_readable_one(tmp_path):
@@ -212,10 +278,14 @@ def test_contact_runs_without_a_compiled_form_fall_back_and_say_why(monkeypatch)
     s = run_scenario(load_scenario(SCENARIO_DIR / "contact_push_sim.yaml", {"duration_s": 0.01}), None,
                      handle_sigint=False)
     assert s["cycle"]["path"] == "readable" and "ClientIO.sample is not its own" in s["cycle"]["why_readable"]
-    # the hold at capture (on by default with a gripper) is not compiled yet: the capture runs readable and says so
+    monkeypatch.undo()
+    from controllers.capture_hold import HoldAtCapture
+
+    original_latch = HoldAtCapture._latch
+    monkeypatch.setattr(HoldAtCapture, "_latch", lambda *a: original_latch(*a))
     s = run_scenario(load_scenario(SCENARIO_DIR / "capture_tumbling_sim.yaml", {"duration_s": 0.01}), None,
                      handle_sigint=False)
-    assert s["cycle"]["path"] == "readable" and "HoldAtCapture" in s["cycle"]["why_readable"]
+    assert s["cycle"]["path"] == "readable" and "HoldAtCapture._latch is not its own" in s["cycle"]["why_readable"]
 
 
 def test_the_contact_kernels_mujoco_constants_and_the_time_view_are_mujocos():
@@ -250,3 +320,20 @@ def test_a_c_function_called_by_its_address_is_the_bindings_call():
         _object_velocity(address_of(mj_object_velocity_fn()), m._address, d._address, int(objtype), objid, got)
         mujoco.mj_objectVelocity(m, d, objtype, objid, want, 0)
         assert np.array_equal(got, want) and np.any(want != 0.0)
+
+
+@pytest.mark.parametrize("name", ["paper_hil_jt", "contact_push_hil", "capture_tumbling_hil"])
+def test_the_orbit_truth_of_a_facility_run_takes_the_compiled_cycle(name, tmp_path):
+    """The truth (facility/truth: the facility's arm, flexible joints and Stribeck friction, on the orbit's plant; the
+    hold at capture with a gripper) has every stage compiled: RUN/truth/summary.json says so."""
+    import json
+
+    from facility.truth.run import run_truth
+
+    scn = load_scenario(SCENARIO_DIR / f"{name}.yaml", {"duration_s": 0.3})
+    summary = run_scenario(scn, tmp_path, handle_sigint=False, viewer_mode="none")
+    warmup.ensure_warm("reference", True)  # as a warm cache leaves it (a cold one: readable, compiled in the background)
+    run_truth(scn, tmp_path, summary)
+    truth = json.loads((tmp_path / "truth" / "summary.json").read_text())
+    assert truth["cycle"] == {"path": "compiled"}, truth["cycle"]
+    assert summary["truth"]["cycle"] == "compiled"
