@@ -96,10 +96,13 @@ def stall(port: int, stall_at_s: float, stall_s: float) -> int:
 
 
 def late_then_replay(port: int, late_at_s: float, late_s: float, replay_at_s: float) -> int:
-    """Like ``stall`` (a ``late_s`` pause at ``late_at_s``, shorter than the hold), then at
-    ``replay_at_s`` the command is sent twice: the second copy is a replay."""
+    """Like ``stall`` (a ``late_s`` pause at ``late_at_s``, shorter than the hold), then from
+    ``replay_at_s`` on every command is sent twice: the second copy is a replay. Every one, not
+    only the first: if the first answer was late itself (a loaded machine descheduled this
+    process), the emulator drops it and its copy as late, rightly, and the next pair is the
+    test."""
     link = Link("127.0.0.1", port, 30.0, 30.0)
-    late = replayed = False
+    late = False
     while True:
         kind, seq = link.receive()
         if kind == P.END:
@@ -109,8 +112,7 @@ def late_then_replay(port: int, late_at_s: float, late_s: float, replay_at_s: fl
             late = True
             time.sleep(late_s)
         link.send_torque(seq, damping(link) + np.sin(2 * np.pi * 2.0 * t_s))
-        if not replayed and t_s >= replay_at_s:
-            replayed = True
+        if t_s >= replay_at_s:
             link.sock.send(link.tx)
 
 

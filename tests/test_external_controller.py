@@ -249,7 +249,8 @@ def test_in_realtime_a_late_reply_is_a_held_miss_and_a_replayed_one_a_stop(tmp_p
             client.wait(timeout=20)
         finally:
             client.kill()
-    cc, stop = s["controller_config"], s["safety_stop"]
+    cc, stop = s["controller_config"], s.get("safety_stop")
+    assert stop is not None, (s["status"], cc)  # the replay must stop the run
     # The 5 ms pause: a few cycles missed (held, within the hold) and their replies dropped as late.
     assert cc["missed_packets"] >= 4 and cc["late_packets"] >= 4
     # Every datagram counted once: the accepted replies, the late ones and the replay.

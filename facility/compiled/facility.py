@@ -34,7 +34,7 @@ from facility.compiled import kernels as K
 from facility.compiled.facility_contact import ContactSide, contact_why_not, has_contact_side
 from facility.compiled.layout import Workspace, facility_sizes, pack_trajectory
 from facility.compiled.cfunc import address_of
-from facility.compiled.reference import ReferenceCycle, _CONTROLLER_STAGES, _PLANT_STAGES, _replaced
+from facility.compiled.reference import ReferenceCycle, _CONTROLLER_STAGES, _PLANT_STAGES, _replaced, load_arm_and_law
 from facility.errors import SafetyStop
 
 __all__ = ["FacilityCycle", "facility_cycle"]
@@ -146,27 +146,7 @@ class FacilityCycle:
         w, fx = self.w, self.fx
         ix, b = w.ix, w.block
         lwr, kuka, cmd, integ = plant.lwr, plant.kuka, plant.kuka.cmd, plant.integrator
-        w.set_addresses(K.I_QQ, lwr.q_adr)
-        w.set_addresses(K.I_QV, lwr.v_adr)
-        w.set_addresses(K.I_ACT, lwr.act)
-        ix[K.I_FLEX] = int(lwr.flexible)
-        ix[K.I_LAW] = K.LAW_FL if self.fl else K.LAW_JT
-        if lwr.flexible:
-            w.set_addresses(K.I_TQ, lwr.th_adr)
-            w.set_addresses(K.I_TV, lwr.thd_adr)
-            b(K.B_K)[:] = lwr.K
-            tl = lwr.torque_loop
-            b(K.B_KTDT)[:] = (tl.kt, tl.dt_s)
-            b(K.B_LIM)[:] = tl.limit_Nm
-        else:
-            b(K.B_LIM)[:] = lwr.tau_limit_Nm
-        if self.fl:
-            b(K.B_KP)[:], b(K.B_KD)[:], b(K.B_MINV)[:] = controller.K_p, controller.K_d, controller.M_inv
-        else:
-            b(K.B_KP)[:], b(K.B_KD)[:] = controller.K_P, controller.K_D
-        b(K.B_DN)[:] = controller.D_n
-        b(K.B_LO)[:], b(K.B_HI)[:] = sv.lo, sv.hi
-        b(K.B_GLIM)[:], b(K.B_GGAIN)[:] = sv.group_limits, sv.group_gains
+        load_arm_and_law(w, lwr, controller, self.fl, sv)
         # --- the facility's integers: address tables, ids, flags, the command interface
         o = FK.X_TABLES
         for slot, adr, size in ((FK.X_KQ, kuka.q_adr, 6), (FK.X_KV, kuka.v_adr, 6), (FK.X_KACT, kuka.act, 6)):

@@ -35,15 +35,15 @@ import numpy as np
 from numba import njit
 
 from controllers.kernels import load_servicer_state, pose_error_into
-from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B_EEP, B_EER, B_ERR, B_KTDT, B_EET
-from facility.compiled.kernels import B_GGAIN, B_GLIM, B_HI, B_INFO, B_LAST, B_LIM, B_LO, B_Q, B_QD, B_QPIN, B_RPOS
-from facility.compiled.kernels import B_RROT, B_TAU, B_TAUM, B_TH, B_TS, B_TSD, B_VPIN, I_ACT, I_FLEX, I_GROUPS, I_NCOL
+from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B_EEP, B_EER, B_ERR, B_EET
+from facility.compiled.kernels import B_GGAIN, B_GLIM, B_HI, B_INFO, B_LAST, B_LO, B_Q, B_QD, B_QPIN, B_RPOS
+from facility.compiled.kernels import B_RROT, B_TAU, B_TH, B_TS, B_VPIN, I_FLEX, I_GROUPS, I_NCOL
 from facility.compiled.kernels import I_NG, _m, _v
-from facility.compiled.kernels import lwr_sense_into
+from facility.compiled.kernels import lwr_drive_into, lwr_sense_into
 from facility.compiled.cfunc import call_void
 from facility.friction import _friction_into
 from facility.base_integrator.wrench import wrench_impulse_into
-from facility.kernels import momentum_form_advance, pose_chain_into, record_row_into, servo_into, torque_loop_into
+from facility.kernels import momentum_form_advance, pose_chain_into, record_row_into, servo_into
 from facility.safety.supervisor import check_row
 
 __all__ = ["lab_sense_into", "base_into", "lab_actuate_step_into", "lab_step_into", "task_given_into", "base_wrench_into",
@@ -207,22 +207,7 @@ def lab_actuate_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive,
     if fx[X_GRAV]:
         for i in range(n):
             taud[i] += g[i]
-    lim = _v(ws, ix, B_LIM, n)
-    a = ix[I_ACT]
-    if ix[I_FLEX]:
-        kt_dt = _v(ws, ix, B_KTDT, 2)
-        tau_m = _v(ws, ix, B_TAUM, n)
-        torque_loop_into(taud, _v(ws, ix, B_TS, n), _v(ws, ix, B_TSD, n), kt_dt[0], kt_dt[1], lim, tau_m)
-        for i in range(n):
-            ctrl[ix[a + i]] = tau_m[i]
-    else:
-        for i in range(n):
-            x = taud[i]  # np.clip's result, NaN passing through
-            if x < -lim[i]:
-                x = -lim[i]
-            if x > lim[i]:
-                x = lim[i]
-            ctrl[ix[a + i]] = x
+    lwr_drive_into(ws, ix, taud, ctrl)
     kq, kqd, kqc = _v(ws, ix, F_KQ, 6), _v(ws, ix, F_KQD, 6), _v(ws, ix, F_KQC, 6)
     if not fx[X_REFUSED]:  # the readable command raised before its servo: nothing of it ran
         if fx[X_PENDING]:

@@ -158,6 +158,30 @@ def task_into(ws, ix, J, oMf, traj, t_s):
 
 
 @njit(cache=True)
+def lwr_drive_into(ws, ix, tau_d, ctrl):
+    """The LWR's actuators (both plants: facility.plants.lwr_io.LwrIO.drive): with flexible
+    joints the joint-torque loop from the desired torque ``tau_d`` and the torque sensors,
+    else ``tau_d`` saturated at the limits, into MuJoCo's ``ctrl``."""
+    n = 7
+    lim = _v(ws, ix, B_LIM, n)
+    a = ix[I_ACT]
+    if ix[I_FLEX]:
+        kt_dt = _v(ws, ix, B_KTDT, 2)
+        tau_m = _v(ws, ix, B_TAUM, n)
+        torque_loop_into(tau_d, _v(ws, ix, B_TS, n), _v(ws, ix, B_TSD, n), kt_dt[0], kt_dt[1], lim, tau_m)
+        for i in range(n):
+            ctrl[ix[a + i]] = tau_m[i]
+    else:
+        for i in range(n):
+            x = tau_d[i]  # np.clip's result, NaN passing through
+            if x < -lim[i]:
+                x = -lim[i]
+            if x > lim[i]:
+                x = lim[i]
+            ctrl[ix[a + i]] = x
+
+
+@njit(cache=True)
 def actuate_step_into(ws, ix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_fn, quat2mat, m_addr, d_addr):
     """After the law: the actuators (saturation, or the joint-torque loop of flexible joints),
     the trace row, the supervisor's check; if the row passes, mj_step and the next sensing.
@@ -166,24 +190,8 @@ def actuate_step_into(ws, ix, qpos, qvel, ctrl, row, warn, warn_mask, t_s, step_
     """
     n = 7
     tau = _v(ws, ix, B_TAU, n)
-    # actuate (facility.plants.lwr_io.LwrIO.drive)
-    lim = _v(ws, ix, B_LIM, n)
-    a = ix[I_ACT]
+    lwr_drive_into(ws, ix, tau, ctrl)
     ts = _v(ws, ix, B_TS, n)
-    if ix[I_FLEX]:
-        kt_dt = _v(ws, ix, B_KTDT, 2)
-        tau_m = _v(ws, ix, B_TAUM, n)
-        torque_loop_into(tau, ts, _v(ws, ix, B_TSD, n), kt_dt[0], kt_dt[1], lim, tau_m)
-        for i in range(n):
-            ctrl[ix[a + i]] = tau_m[i]
-    else:
-        for i in range(n):
-            x = tau[i]  # np.clip's result, NaN passing through
-            if x < -lim[i]:
-                x = -lim[i]
-            if x > lim[i]:
-                x = lim[i]
-            ctrl[ix[a + i]] = x
     # the row (facility.rt_loop.loop._fill_row)
     record_row_into(row, t_s, _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n), tau, _v(ws, ix, B_BPOS, 3),
                     _v(ws, ix, B_BQUAT, 4), _v(ws, ix, B_BLIN, 3), _v(ws, ix, B_BANG, 3), _v(ws, ix, B_EEP, 3),

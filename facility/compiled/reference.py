@@ -20,7 +20,7 @@ import pinocchio as pin
 from facility.compiled import kernels as K
 from facility.compiled.layout import Workspace, pack_trajectory
 
-__all__ = ["ReferenceCycle", "reference_cycle"]
+__all__ = ["ReferenceCycle", "reference_cycle", "load_arm_and_law"]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -92,6 +92,34 @@ def reference_cycle(plant, controller, trajectory, supervisor):
     return ReferenceCycle(plant, controller, trajectory, supervisor)
 
 
+def load_arm_and_law(w: Workspace, lwr, controller, fl: bool, supervisor) -> None:
+    """The parts of the workspace both plants' cycles fill alike: the LWR's MjData addresses,
+    joint kind and torque loop (or torque limits), the law's gains (JT eq. 11, FL eq. 15) and
+    null-space damping, the supervisor's row bounds and group limits."""
+    ix, b = w.ix, w.block
+    w.set_addresses(K.I_QQ, lwr.q_adr)
+    w.set_addresses(K.I_QV, lwr.v_adr)
+    w.set_addresses(K.I_ACT, lwr.act)
+    ix[K.I_FLEX] = int(lwr.flexible)
+    ix[K.I_LAW] = K.LAW_FL if fl else K.LAW_JT
+    if lwr.flexible:
+        w.set_addresses(K.I_TQ, lwr.th_adr)
+        w.set_addresses(K.I_TV, lwr.thd_adr)
+        b(K.B_K)[:] = lwr.K
+        tl = lwr.torque_loop
+        b(K.B_KTDT)[:] = (tl.kt, tl.dt_s)
+        b(K.B_LIM)[:] = tl.limit_Nm
+    else:
+        b(K.B_LIM)[:] = lwr.tau_limit_Nm
+    if fl:
+        b(K.B_KP)[:], b(K.B_KD)[:], b(K.B_MINV)[:] = controller.K_p, controller.K_d, controller.M_inv
+    else:
+        b(K.B_KP)[:], b(K.B_KD)[:] = controller.K_P, controller.K_D
+    b(K.B_DN)[:] = controller.D_n
+    b(K.B_LO)[:], b(K.B_HI)[:] = supervisor.lo, supervisor.hi
+    b(K.B_GLIM)[:], b(K.B_GGAIN)[:] = supervisor.group_limits, supervisor.group_gains
+
+
 class ReferenceCycle:
     """The compiled cycle of one reference-plant run (facility.compiled.kernels).
 
@@ -116,35 +144,14 @@ class ReferenceCycle:
         w = Workspace(7, len(supervisor.columns), supervisor.groups)
         self.w = w
         ix, b = w.ix, w.block
-        w.set_addresses(K.I_QQ, lwr.q_adr)
-        w.set_addresses(K.I_QV, lwr.v_adr)
-        w.set_addresses(K.I_ACT, lwr.act)
+        load_arm_and_law(w, lwr, controller, self.fl, supervisor)
         ix[K.I_FQ], ix[K.I_FV] = plant._free_q, plant._free_v
-        ix[K.I_FLEX] = int(lwr.flexible)
-        ix[K.I_LAW] = K.LAW_FL if self.fl else K.LAW_JT
         self.friction = None  # facility.compiled.friction_kernels: the arm's Stribeck friction, by its table's address
         if plant._friction is not None:
             from facility.compiled.friction_kernels import FrictionTable
 
             self.friction = FrictionTable(plant._friction, m, d)
             ix[K.I_FRIC] = self.friction.address
-        if lwr.flexible:
-            w.set_addresses(K.I_TQ, lwr.th_adr)
-            w.set_addresses(K.I_TV, lwr.thd_adr)
-            b(K.B_K)[:] = lwr.K
-            tl = lwr.torque_loop
-            b(K.B_KTDT)[:] = (tl.kt, tl.dt_s)
-            b(K.B_LIM)[:] = tl.limit_Nm
-        else:
-            b(K.B_LIM)[:] = lwr.tau_limit_Nm
-        if self.fl:
-            b(K.B_KP)[:], b(K.B_KD)[:], b(K.B_MINV)[:] = controller.K_p, controller.K_d, controller.M_inv
-        else:
-            b(K.B_KP)[:], b(K.B_KD)[:] = controller.K_P, controller.K_D
-        b(K.B_DN)[:] = controller.D_n
-        sv = supervisor
-        b(K.B_LO)[:], b(K.B_HI)[:] = sv.lo, sv.hi
-        b(K.B_GLIM)[:], b(K.B_GGAIN)[:] = sv.group_limits, sv.group_gains
         self.q_pin, self.v_pin = b(K.B_QPIN), b(K.B_VPIN)
         self.M_pin, self.nle = fm.data.M, fm.data.nle  # views Pinocchio writes in place (checked in tests)
         self.qpos, self.qvel, self.ctrl = d.qpos, d.qvel, d.ctrl
