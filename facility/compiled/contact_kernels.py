@@ -37,7 +37,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from controllers.kernels import pose_error_into
 from controllers.relative_trajectory import compose_into
 from facility.client.bumper import bumper_wrench_into
 from facility.compiled import kernels as K
@@ -202,13 +201,7 @@ def task_relative_into(ws, ix, cws, cix, J, oMf, traj, t_s, site_xpos, site_xmat
     ref_pos, ref_rot = K._v(ws, ix, K.B_RPOS, 3), K._m(ws, ix, K.B_RROT, 3, 3)
     compose_into(site_xpos[h], site_xmat[h].reshape((3, 3)), vel[3:6], vel[0:3], r_pos, r_rot, r_tw, r_acc,
                  ref_pos, ref_rot, K._v(ws, ix, K.B_RTW, 6), K._v(ws, ix, K.B_RACC, 6))
-    ee_pos, ee_rot = K._v(ws, ix, K.B_EEP, 3), K._m(ws, ix, K.B_EER, 3, 3)
-    for i in range(3):
-        ee_pos[i] = oMf[i, 3]
-        for k in range(3):
-            ee_rot[i, k] = oMf[i, k]
-    np.dot(J, K._v(ws, ix, K.B_VPIN, J.shape[1]), K._v(ws, ix, K.B_EET, 6))
-    pose_error_into(ee_pos, ee_rot, ref_pos, ref_rot, K._v(ws, ix, K.B_ERR, 6))
+    K.task_given_into(ws, ix, J, oMf)
 
 
 @njit(cache=True)
@@ -292,10 +285,4 @@ def task_held_into(ws, ix, cws, cix, J, oMf):
         zero6 = cws[CW_ZERO6:CW_ZERO6 + 6]
         compose_into(K._v(ws, ix, K.B_BPOS, 3), R_f, K._v(ws, ix, K.B_BLIN, 3), K._v(ws, ix, K.B_BANG, 3), h_pos,
                      h_rot, zero6, zero6, ref_pos, ref_rot, ref_tw, ref_acc)
-    ee_pos, ee_rot = K._v(ws, ix, K.B_EEP, 3), K._m(ws, ix, K.B_EER, 3, 3)
-    for i in range(3):
-        ee_pos[i] = oMf[i, 3]
-        for k in range(3):
-            ee_rot[i, k] = oMf[i, k]
-    np.dot(J, K._v(ws, ix, K.B_VPIN, J.shape[1]), K._v(ws, ix, K.B_EET, 6))
-    pose_error_into(ee_pos, ee_rot, ref_pos, ref_rot, K._v(ws, ix, K.B_ERR, 6))
+    K.task_given_into(ws, ix, J, oMf)

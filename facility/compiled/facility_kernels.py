@@ -20,7 +20,7 @@ centroidal map (the virtual base, momentum form) and the gravity torques g(q, R_
 With a contact side (facility.compiled.facility_contact) ``lab_actuate_step_into`` returns
 after the check (``fx[X_SPLIT]``), the contact side's Python stages run, and
 ``lab_step_into`` steps; ``base_wrench_into`` is the virtual base's step with the wrench
-impulse, ``task_given_into`` ``task_into`` for a reference sampled in Python.
+impulse; a reference sampled in Python takes ``task_given_into`` (facility.compiled.kernels).
 
 Everything calls the readable stages' own kernels on the same numbers in the same order
 (the MuJoCo helpers through their C functions), so the trace is the readable one bit for
@@ -34,12 +34,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from controllers.kernels import load_servicer_state, pose_error_into
-from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B_EEP, B_EER, B_ERR, B_EET
+from controllers.kernels import load_servicer_state
+from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B_EEP, B_EER, B_ERR
 from facility.compiled.kernels import B_GGAIN, B_GLIM, B_HI, B_INFO, B_LAST, B_LO, B_Q, B_QD, B_QPIN, B_RPOS
 from facility.compiled.kernels import B_RROT, B_TAU, B_TH, B_TS, B_VPIN, I_FLEX, I_GROUPS, I_NCOL
 from facility.compiled.kernels import I_NG, _m, _v
-from facility.compiled.kernels import lwr_drive_into, lwr_sense_into
+from facility.compiled.kernels import lwr_drive_into, lwr_sense_into, task_given_into
 from facility.compiled.cfunc import call_void
 from facility.friction import _friction_into
 from facility.base_integrator.wrench import wrench_impulse_into
@@ -284,20 +284,6 @@ def lab_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive, qM, qfr
     for i in range(n):
         last[i] = tau[i]
     lab_sense_into(ws, ix, fx, qpos, qvel, ctrl, xpos, xmat, site_xpos)
-
-
-@njit(cache=True)
-def task_given_into(ws, ix, J, oMf):
-    """facility.compiled.kernels.task_into with the reference already in ws (B_RPOS, B_RROT, B_RTW,
-    B_RACC: a Python reference's sample, e.g. the hold-at-capture latch): the tool pose (``oMf``
-    4x4), its twist x_e' = J v and the pose error (eq. 5-7)."""
-    ee_pos, ee_rot = _v(ws, ix, B_EEP, 3), _m(ws, ix, B_EER, 3, 3)
-    for i in range(3):
-        ee_pos[i] = oMf[i, 3]
-        for k in range(3):
-            ee_rot[i, k] = oMf[i, k]
-    np.dot(J, _v(ws, ix, B_VPIN, J.shape[1]), _v(ws, ix, B_EET, 6))  # BLAS, as the readable np.dot
-    pose_error_into(ee_pos, ee_rot, _v(ws, ix, B_RPOS, 3), _m(ws, ix, B_RROT, 3, 3), _v(ws, ix, B_ERR, 6))
 
 
 @njit(cache=True)

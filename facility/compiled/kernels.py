@@ -143,18 +143,26 @@ def sense_into(ws, ix, qpos, qvel, ctrl, quat2mat):
 
 
 @njit(cache=True)
-def task_into(ws, ix, J, oMf, traj, t_s):
-    """Between Pinocchio's terms and the law: the reference at ``t_s`` (``traj``,
-    sample_into), the tool pose (``oMf`` 4x4) and twist x_e' = J v, the pose error (eq. 5-7)."""
-    ref_pos, ref_rot = _v(ws, ix, B_RPOS, 3), _m(ws, ix, B_RROT, 3, 3)
-    sample_into(traj, t_s, ref_pos, ref_rot, _v(ws, ix, B_RTW, 6), _v(ws, ix, B_RACC, 6))
+def task_given_into(ws, ix, J, oMf):
+    """The task's tail with the reference already in ws (B_RPOS, B_RROT, B_RTW, B_RACC: task_into's
+    sample, a target-relative or held reference, a Python reference's sample): the tool pose
+    (``oMf`` 4x4), its twist x_e' = J v and the pose error (eq. 5-7)."""
     ee_pos, ee_rot = _v(ws, ix, B_EEP, 3), _m(ws, ix, B_EER, 3, 3)
     for i in range(3):
         ee_pos[i] = oMf[i, 3]
         for k in range(3):
             ee_rot[i, k] = oMf[i, k]
     np.dot(J, _v(ws, ix, B_VPIN, J.shape[1]), _v(ws, ix, B_EET, 6))  # BLAS, as the readable np.dot
-    pose_error_into(ee_pos, ee_rot, ref_pos, ref_rot, _v(ws, ix, B_ERR, 6))
+    pose_error_into(ee_pos, ee_rot, _v(ws, ix, B_RPOS, 3), _m(ws, ix, B_RROT, 3, 3), _v(ws, ix, B_ERR, 6))
+
+
+@njit(cache=True)
+def task_into(ws, ix, J, oMf, traj, t_s):
+    """Between Pinocchio's terms and the law: the reference at ``t_s`` (``traj``,
+    sample_into), the tool pose (``oMf`` 4x4) and twist x_e' = J v, the pose error (eq. 5-7)."""
+    ref_pos, ref_rot = _v(ws, ix, B_RPOS, 3), _m(ws, ix, B_RROT, 3, 3)
+    sample_into(traj, t_s, ref_pos, ref_rot, _v(ws, ix, B_RTW, 6), _v(ws, ix, B_RACC, 6))
+    task_given_into(ws, ix, J, oMf)
 
 
 @njit(cache=True)
