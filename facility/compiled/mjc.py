@@ -36,78 +36,65 @@ def libmujoco() -> ctypes.CDLL:
     return ctypes.CDLL(path)
 
 
+_P, _I = ctypes.c_void_p, ctypes.c_int  # a pointer (mjModel*, mjData*, mjtNum*), a C int
+
+
+def _c_void(name: str, *argtypes):
+    """libmujoco's ``void name(argtypes...)`` as a ctypes function object."""
+    f = getattr(libmujoco(), name)
+    f.argtypes = list(argtypes)
+    f.restype = None
+    return f
+
+
 @lru_cache(maxsize=1)
 def mj_step_fn():
     """``void mj_step(const mjModel* m, mjData* d)``."""
-    f = libmujoco().mj_step
-    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    f.restype = None
-    return f
+    return _c_void("mj_step", _P, _P)
 
 
 @lru_cache(maxsize=1)
 def mju_quat2mat_fn():
     """``void mju_quat2Mat(mjtNum res[9], const mjtNum quat[4])`` (the reference plant's base attitude)."""
-    f = libmujoco().mju_quat2Mat
-    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    f.restype = None
-    return f
+    return _c_void("mju_quat2Mat", _P, _P)
 
 
 @lru_cache(maxsize=1)
 def mj_forward_fn():
     """``void mj_forward(const mjModel* m, mjData* d)`` (the facility's friction on fresh data; the
     reference plant's sense with a client)."""
-    f = libmujoco().mj_forward
-    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    f.restype = None
-    return f
+    return _c_void("mj_forward", _P, _P)
 
 
 @lru_cache(maxsize=1)
 def mj_solvem_fn():
     """``void mj_solveM(const mjModel* m, mjData* d, mjtNum* x, const mjtNum* y, int n)`` (the friction's rows of M^-1)."""
-    f = libmujoco().mj_solveM
-    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
-    f.restype = None
-    return f
+    return _c_void("mj_solveM", _P, _P, _P, _P, _I)
 
 
 @lru_cache(maxsize=1)
 def mj_object_velocity_fn():
     """``void mj_objectVelocity(const mjModel* m, const mjData* d, int objtype, int objid, mjtNum res[6],
     int flg_local)`` (the bumper's body, the gripper's sites, the handle)."""
-    f = libmujoco().mj_objectVelocity
-    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
-    f.restype = None
-    return f
+    return _c_void("mj_objectVelocity", _P, _P, _I, _I, _P, _I)
 
 
 @lru_cache(maxsize=1)
 def mju_mat2quat_fn():
     """``void mju_mat2Quat(mjtNum quat[4], const mjtNum mat[9])`` (the facility's lab_base_quat columns)."""
-    f = libmujoco().mju_mat2Quat
-    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    f.restype = None
-    return f
+    return _c_void("mju_mat2Quat", _P, _P)
 
 
 @lru_cache(maxsize=1)
 def mj_contact_force_fn():
     """``void mj_contactForce(const mjModel* m, const mjData* d, int id, mjtNum result[6])`` (the probe's contact)."""
-    f = libmujoco().mj_contactForce
-    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
-    f.restype = None
-    return f
+    return _c_void("mj_contactForce", _P, _P, _I, _P)
 
 
 @lru_cache(maxsize=1)
 def mju_rotvecquat_fn():
     """``void mju_rotVecQuat(mjtNum res[3], const mjtNum vec[3], const mjtNum quat[4])`` (the virtual base's twist)."""
-    f = libmujoco().mju_rotVecQuat
-    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-    f.restype = None
-    return f
+    return _c_void("mju_rotVecQuat", _P, _P, _P)
 
 
 def time_view(data) -> "np.ndarray":
