@@ -140,3 +140,25 @@ def assert_stop_trace_complete(summary: dict, trace: dict, out: Path, dt: float 
     (copy_dir / JOURNAL_NAME).write_bytes((out / JOURNAL_NAME).read_bytes())
     _, rows = recover_journal(copy_dir)
     assert rows == len(t)
+
+
+def cycle_trace(name: str, cycle: str, tmp_path: Path, **update) -> tuple[dict, dict]:
+    """Run scenario ``name`` (with ``update`` as --set overrides) on ``cycle`` ("readable" or
+    "compiled") into ``tmp_path / cycle``: (summary, trace columns)."""
+    import pyarrow.parquet as pq
+
+    from facility.run import run_scenario
+    from facility.scenario import load_scenario
+
+    out = tmp_path / cycle
+    summary = run_scenario(load_scenario(SCENARIO_DIR / f"{name}.yaml", update), out, handle_sigint=False, cycle=cycle)
+    t = pq.read_table(out / "trace.parquet")
+    return summary, {c: t.column(c).to_numpy() for c in t.column_names}
+
+
+def assert_same_but_cycle_us(a: dict, b: dict) -> None:
+    """Two traces equal bit for bit in every column but the cycle's own timing (NaN equal to NaN)."""
+    assert list(a) == list(b)
+    assert len(a["t_s"]) == len(b["t_s"])
+    differ = [c for c in a if c != "cycle_us" and not np.array_equal(a[c], b[c], equal_nan=True)]
+    assert not differ, f"columns differing between the readable and the compiled cycle: {differ}"

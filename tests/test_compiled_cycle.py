@@ -15,7 +15,7 @@ import numpy as np
 import mujoco
 import pinocchio as pin
 import pytest
-from helpers import SCENARIO_DIR
+from helpers import SCENARIO_DIR, assert_same_but_cycle_us, cycle_trace
 from numba import njit
 
 import facility.compiled.warmup as warmup
@@ -72,33 +72,16 @@ def test_pinocchio_writes_its_mass_matrix_and_bias_in_place():
     assert np.array_equal(M, fm.data.M) and np.any(nle != 0.0)
 
 
-def _trace(name: str, cycle: str, tmp_path, **update):
-    scn = load_scenario(SCENARIO_DIR / f"{name}.yaml", update)
-    out = tmp_path / cycle
-    summary = run_scenario(scn, out, handle_sigint=False, cycle=cycle)
-    import pyarrow.parquet as pq
-
-    t = pq.read_table(out / "trace.parquet")
-    return summary, {c: t.column(c).to_numpy() for c in t.column_names}
-
-
-def _assert_same(a: dict, b: dict) -> None:
-    assert list(a) == list(b)
-    assert len(a["t_s"]) == len(b["t_s"])
-    differ = [c for c in a if c != "cycle_us" and not np.array_equal(a[c], b[c], equal_nan=True)]
-    assert not differ, f"columns differing between the readable and the compiled cycle: {differ}"
-
-
 # The move starts at t = 1 s: 2.5 s covers the rest phase and 1.5 s of motion (~5 mm).
 @pytest.mark.parametrize("name", ["paper_sim_jt", "paper_sim_fl", "paper_sim_jt_flex", "paper_sim_fl_flex"])
 def test_compiled_cycle_gives_the_readable_trace_bit_for_bit(name, tmp_path):
-    s_r, a = _trace(name, "readable", tmp_path, duration_s=2.5)
-    s_c, b = _trace(name, "compiled", tmp_path, duration_s=2.5)
+    s_r, a = cycle_trace(name, "readable", tmp_path, duration_s=2.5)
+    s_c, b = cycle_trace(name, "compiled", tmp_path, duration_s=2.5)
     assert s_r["cycle"] == {"path": "readable", "why_readable": "asked for the readable stages"}
     assert s_c["cycle"] == {"path": "compiled"}
     assert s_r["status"] == s_c["status"] == "ok"
     assert np.ptp(a["ee_pos_x"]) > 2e-3 and np.any(a["err_pos_x"] != 0.0)  # the move did start
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
 
 
 # The facility's arm on the orbit's plant (what the truth of paper_hil_jt runs): its Stribeck friction (coulomb from
@@ -110,26 +93,26 @@ _STRIBECK = {"arm.friction.model": "stribeck", "arm.friction.coulomb_Nm": [0.55,
 @pytest.mark.parametrize("joints", ["rigid", "flexible"])
 def test_compiled_cycle_with_stribeck_friction_gives_the_readable_trace_bit_for_bit(joints, tmp_path):
     upd = {"duration_s": 2.5, "arm.joints": joints, **_STRIBECK}
-    s_r, a = _trace("paper_sim_jt", "readable", tmp_path, **upd)
-    s_c, b = _trace("paper_sim_jt", "compiled", tmp_path, **upd)
+    s_r, a = cycle_trace("paper_sim_jt", "readable", tmp_path, **upd)
+    s_c, b = cycle_trace("paper_sim_jt", "compiled", tmp_path, **upd)
     assert s_c["cycle"] == {"path": "compiled"} and s_r["status"] == s_c["status"] == "ok"
     assert np.ptp(a["ee_pos_x"]) > 1e-3  # the move started (friction holds it back: 1.3 mm by 2.5 s, rigid)
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
     # the friction acted: without it the same run's joints move differently
-    s_0, z = _trace("paper_sim_jt", "compiled", tmp_path / "nofric", duration_s=2.5, **{"arm.joints": joints})
+    s_0, z = cycle_trace("paper_sim_jt", "compiled", tmp_path / "nofric", duration_s=2.5, **{"arm.joints": joints})
     assert not np.array_equal(a["tau_cmd_1"], z["tau_cmd_1"])
 
 
 def test_a_safety_stop_on_the_compiled_cycle_is_the_readable_one(tmp_path):
     # 0.1 mm of tracking error stops the move (it reaches 0.26 mm by 2.5 s); the controlled stop then runs the readable stages.
     upd = {"duration_s": 2.5, "safety.max_tracking_error_m": 1e-4}
-    s_r, a = _trace("paper_sim_jt", "readable", tmp_path, **upd)
-    s_c, b = _trace("paper_sim_jt", "compiled", tmp_path, **upd)
+    s_r, a = cycle_trace("paper_sim_jt", "readable", tmp_path, **upd)
+    s_c, b = cycle_trace("paper_sim_jt", "compiled", tmp_path, **upd)
     assert s_r["status"] == s_c["status"] == "safety_stop"
     assert s_c["cycle"]["path"] == "compiled"
     assert s_r["safety_stop"] == s_c["safety_stop"]
     assert s_c["safety_stop"]["rule"] == "tracking_position" and s_c["safety_stop"]["controlled_stop_rows"] > 0
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
 
 
 def test_runs_without_a_compiled_form_fall_back_and_say_why(tmp_path):
@@ -198,10 +181,10 @@ _CONTACT_CASES = {
 @pytest.mark.parametrize("case", list(_CONTACT_CASES))
 def test_contact_stages_on_the_compiled_cycle_give_the_readable_trace_bit_for_bit(case, tmp_path):
     name, upd = _CONTACT_CASES[case]
-    s_r, a = _trace(name, "readable", tmp_path, **upd)
-    s_c, b = _trace(name, "compiled", tmp_path, **upd)
+    s_r, a = cycle_trace(name, "readable", tmp_path, **upd)
+    s_c, b = cycle_trace(name, "compiled", tmp_path, **upd)
     assert s_c["cycle"] == {"path": "compiled"} and s_r["status"] == s_c["status"] == "ok"
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
     # the stage did act within the run, so the comparison covers it
     if case.startswith("contact_push"):
         assert a["in_contact"].sum() > 100 and np.abs(a["contact_fx"]).max() > 1.0
@@ -255,12 +238,12 @@ def test_a_safety_stop_in_contact_on_the_compiled_cycle_is_the_readable_one(tmp_
     # The tracking error reaches 3.2 mm during the push (3.15 s): a 2 mm bound trips while touching; the controlled stop
     # (readable stages, from the compiled cycle's state and the client's columns) is recorded like the rest.
     upd = {"duration_s": 4.0, "safety.max_tracking_error_m": 2e-3}
-    s_r, a = _trace("contact_push_sim", "readable", tmp_path, **upd)
-    s_c, b = _trace("contact_push_sim", "compiled", tmp_path, **upd)
+    s_r, a = cycle_trace("contact_push_sim", "readable", tmp_path, **upd)
+    s_c, b = cycle_trace("contact_push_sim", "compiled", tmp_path, **upd)
     assert s_r["status"] == s_c["status"] == "safety_stop" and s_c["cycle"]["path"] == "compiled"
     assert s_r["safety_stop"] == s_c["safety_stop"] and s_c["safety_stop"]["controlled_stop_rows"] > 0
     assert a["in_contact"][-1] == 1.0  # stopped while touching
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
     assert s_r["contact"] == s_c["contact"]
 
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from helpers import SCENARIO_DIR
+from helpers import SCENARIO_DIR, assert_same_but_cycle_us, cycle_trace
 
 import facility.compiled.warmup as warmup
 from facility.errors import ModelError
@@ -24,26 +24,9 @@ from facility.run import run_scenario
 from facility.scenario import load_scenario
 
 
-def _trace(name: str, cycle: str, tmp_path, **update):
-    scn = load_scenario(SCENARIO_DIR / f"{name}.yaml", update)
-    out = tmp_path / cycle
-    summary = run_scenario(scn, out, handle_sigint=False, cycle=cycle)
-    import pyarrow.parquet as pq
-
-    t = pq.read_table(out / "trace.parquet")
-    return summary, {c: t.column(c).to_numpy() for c in t.column_names}
-
-
-def _assert_same(a: dict, b: dict) -> None:
-    assert list(a) == list(b)
-    assert len(a["t_s"]) == len(b["t_s"])
-    differ = [c for c in a if c != "cycle_us" and not np.array_equal(a[c], b[c], equal_nan=True)]
-    assert not differ, f"columns differing between the readable and the compiled cycle: {differ}"
-
-
 def _both(name, tmp_path, **update):
-    s_r, a = _trace(name, "readable", tmp_path, **update)
-    s_c, b = _trace(name, "compiled", tmp_path, **update)
+    s_r, a = cycle_trace(name, "readable", tmp_path, **update)
+    s_c, b = cycle_trace(name, "compiled", tmp_path, **update)
     assert s_r["cycle"] == {"path": "readable", "why_readable": "asked for the readable stages"}
     assert s_c["cycle"] == {"path": "compiled"}
     return s_r, a, s_c, b
@@ -57,7 +40,7 @@ def test_paper_facility_runs_give_the_readable_trace_bit_for_bit(name, tmp_path)
     assert max(np.ptp(a[f"ee_pos_{x}"]) for x in "xyz") > 1e-3  # the arm moved (the move starts at 1 s)
     assert np.ptp(a["kuka_q_cmd_1"]) > 0.0  # the KUKA followed
     assert np.ptp(a["base_pos_x"]) > 0.0 and np.any(a["tau_joint_cmd_2"] != a["tau_cmd_2"])  # base floats, gravity comp.
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
 
 
 @pytest.mark.parametrize("update", [
@@ -69,7 +52,7 @@ def test_paper_facility_runs_give_the_readable_trace_bit_for_bit(name, tmp_path)
 def test_facility_variants_give_the_readable_trace_bit_for_bit(update, tmp_path):
     s_r, a, s_c, b = _both("paper_hil_jt", tmp_path, duration_s=1.5, **update)
     assert s_r["status"] == s_c["status"] == "ok"
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
 
 
 def test_a_row_rule_stop_on_the_compiled_facility_is_the_readable_one(tmp_path):
@@ -79,7 +62,7 @@ def test_a_row_rule_stop_on_the_compiled_facility_is_the_readable_one(tmp_path):
     assert s_r["status"] == s_c["status"] == "safety_stop"
     assert s_r["safety_stop"] == s_c["safety_stop"]
     assert s_c["safety_stop"]["controlled_stop_rows"] > 0
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
 
 
 def test_a_kuka_ik_stop_on_the_compiled_facility_is_the_readable_one(monkeypatch, tmp_path):
@@ -93,7 +76,7 @@ def test_a_kuka_ik_stop_on_the_compiled_facility_is_the_readable_one(monkeypatch
     assert s_r["status"] == s_c["status"] == "safety_stop"
     assert s_c["safety_stop"]["rule"] == "kuka_joint_velocity_command"
     assert s_r["safety_stop"] == s_c["safety_stop"] and s_c["safety_stop"]["controlled_stop_rows"] > 0
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
 
 
 @pytest.mark.parametrize("name, update, why", [

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from helpers import SCENARIO_DIR
+from helpers import SCENARIO_DIR, assert_same_but_cycle_us
 from test_compiled_facility import _both
 
 import facility.compiled.warmup as warmup
@@ -40,21 +40,21 @@ def test_contact_push_on_the_compiled_facility_gives_the_readable_trace_bit_for_
     assert np.max(np.abs(a["ft_client_comp_fx"])) > 1.0  # the flange sensor felt it, the virtual client moved
     assert np.ptp(a["client_pos_x"]) > 0.0 and np.ptp(a["client_kuka_q_cmd_1"]) > 0.0
     assert np.ptp(a["port_energy_J"]) > 0.0  # the port's observer ran
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
 
 
 def test_the_passivity_controller_on_the_compiled_facility_gives_the_readable_trace(tmp_path):
     s_r, a, s_c, b = _both("contact_push_hil", tmp_path, duration_s=_PUSH_S, **{"facility.passivity.delay": True})
     assert s_r["status"] == s_c["status"] == "ok"
     assert _first(a, "in_contact") < _PUSH_S - 0.2
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
 
 
 def test_the_bumper_on_the_compiled_facility_gives_the_readable_trace_bit_for_bit(tmp_path):
     s_r, a, s_c, b = _both("bounce_1d_hil", tmp_path)  # its 2 s: the approach, the bounce, the way back
     assert s_r["status"] == s_c["status"] == "ok"
     assert np.max(a["bumper_penetration_m"]) > 1e-3 and np.max(np.abs(a["bumper_fx"])) > 1.0  # it bounced
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
 
 
 def test_a_capture_on_the_compiled_facility_gives_the_readable_trace_bit_for_bit(tmp_path):
@@ -63,7 +63,7 @@ def test_a_capture_on_the_compiled_facility_gives_the_readable_trace_bit_for_bit
     s_r, a, s_c, b = _both("capture_tumbling_hil", tmp_path, duration_s=7.0)
     assert s_r["status"] == s_c["status"] == "ok"
     assert 6.0 < _first(a, "gripper_closed") < 6.9
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
 
 
 @pytest.mark.parametrize("update, rule", [
@@ -76,7 +76,7 @@ def test_a_stop_in_contact_on_the_compiled_facility_is_the_readable_one(update, 
     assert rule in s_c["safety_stop"]["rule"]
     assert s_r["safety_stop"] == s_c["safety_stop"] and s_c["safety_stop"]["controlled_stop_rows"] > 0
     assert s_c["safety_stop"]["t_s"] > 2.9  # in the contact, not at the start
-    _assert_same(a, b)
+    assert_same_but_cycle_us(a, b)
 
 
 @pytest.mark.parametrize("name, update, why", [
@@ -91,9 +91,3 @@ def test_contact_runs_without_a_compiled_form_fall_back_and_say_why(name, update
     assert s["cycle"]["path"] == "readable" and why in s["cycle"]["why_readable"]
     with pytest.raises(ModelError, match="no compiled cycle for this run"):
         run_scenario(scn, None, handle_sigint=False, cycle="compiled")
-
-
-def _assert_same(a: dict, b: dict) -> None:
-    from test_compiled_facility import _assert_same as same
-
-    same(a, b)
