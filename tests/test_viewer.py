@@ -381,8 +381,10 @@ def test_web_run_is_complete_while_serving_and_one_signal_exits(tmp_path, sig):
         assert serving and serving[0].startswith("rerun web viewer: http://127.0.0.1:")  # a line of its own
         t0 = time.monotonic()
         proc.send_signal(sig)
-        rc = proc.wait(timeout=10)
-        assert time.monotonic() - t0 < 2.0
+        rc = proc.wait(timeout=10)  # a run that needed a second signal would hang here until killed
+        # The exit waits up to run_viewer._SERVE_CLOSE_S (1 s) for the worker, then tears the
+        # interpreter down: ~1.2 s on an idle 2-core VM, 3.1 s seen at load average 13.
+        assert time.monotonic() - t0 < 5.0
         assert rc == 0
     finally:
         if proc.poll() is None:
@@ -416,11 +418,11 @@ def test_web_run_interrupted_during_the_run_exits_without_serving(tmp_path):
 def test_live_stream_plots_minmax_bins_while_run_rrd_keeps_every_cycle(tmp_path):
     """ViewerCore routes every row to run.rrd and 100 Hz min/max bins to the live stream."""
     from facility.viewer.core import ViewerCore, ViewerSpec
-    from facility.viewer.run_viewer import _scene_specs
+    from facility.viewer.display_model import scene_specs
 
     setup = build(_scenario("paper_sim_jt.yaml", 1.0))
     columns = trace_columns(False, setup.plant.extra_channels())
-    spec = ViewerSpec("save", tmp_path, columns, _scene_specs(setup.plant), 1e-3, 50.0, 0.25, 16, live_plot_hz=100.0,
+    spec = ViewerSpec("save", tmp_path, columns, scene_specs(setup.plant), 1e-3, 50.0, 0.25, 16, live_plot_hz=100.0,
                       live_transform_hz=20.0)
     core = ViewerCore(spec)
     live = rr.RecordingStream("oos_facility_test")

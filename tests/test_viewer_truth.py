@@ -156,7 +156,7 @@ def test_live_viewer_gets_the_ghost_decimated_as_its_run(runs, tmp_path):
     from facility.trace import trace_columns
     from facility.viewer.core import ViewerCore, ViewerSpec
     from facility.viewer.ghost import GhostRequest
-    from facility.viewer.run_viewer import _scene_specs
+    from facility.viewer.display_model import scene_specs
 
     run_dir = tmp_path / "run"
     (run_dir / "truth").mkdir(parents=True)
@@ -165,7 +165,7 @@ def test_live_viewer_gets_the_ghost_decimated_as_its_run(runs, tmp_path):
     scn = load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml", {"duration_s": 2.0})
     plant = build(scn).plant
     columns = trace_columns(True, plant.extra_channels())
-    spec = ViewerSpec("save", tmp_path / "viewer", columns, _scene_specs(plant, scn), 1e-3, 50.0, 0.25, 16,
+    spec = ViewerSpec("save", tmp_path / "viewer", columns, scene_specs(plant, scn), 1e-3, 50.0, 0.25, 16,
                       live_plot_hz=100.0, live_transform_hz=20.0, truth=True)
     core = ViewerCore(spec)
     live = rr.RecordingStream("oos_facility_test")

@@ -5,7 +5,8 @@ loop's block hook; ``facility run SCENARIO --viewer save|spawn|web|none`` picks 
 The rerun work runs in a worker process (``facility.viewer.worker``).
 """
 
-from facility.viewer.run_viewer import RunViewer, ViewerStats, servicer_display_model
+from facility.viewer.display_model import servicer_display_model
+from facility.viewer.run_viewer import RunViewer, ViewerStats
 from facility.viewer.scene import SceneMirror, body_entity_paths, joint_columns
 from facility.viewer.series import Series, euler321_from_quat_wxyz, series_for
 from facility.viewer.sinks import RRD_NAME, VIEWER_MODES
