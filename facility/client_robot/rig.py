@@ -68,6 +68,7 @@ class ClientSide:
 
         m = model
         self.cfg, self.robot_cfg, self.dt_s = client_cfg, robot_cfg, dt_s
+        self.lead_s = float(getattr(facility_cfg, "kuka_lead_s", 0.0))  # facility.kuka_lead_s
         self.params = client_cfg.params()
         # The start configuration is the IK solution for the client's initial pose from this
         # warm start (which picks the branch: e.g. A6's turn).
@@ -133,6 +134,9 @@ class ClientSide:
         kr = self.kuka
         kr.reset(d)
         T_i_c0 = se3(c.pos_m, pin.Quaternion(*c.quat_wxyz).normalized().matrix())
+        if self.lead_s > 0.0:  # the start command is cycle 0's: the initial pose lead_s ahead (_target)
+            T_i_c0 = se3(T_i_c0.translation + self.lead_s * np.asarray(c.linvel_mps, float),
+                         pin.exp3(self.lead_s * np.asarray(c.angvel_radps, float)) @ T_i_c0.rotation)
         self.start_error = None
         warm = self._warm_start
         try:
@@ -207,6 +211,9 @@ class ClientSide:
 
     def _target(self) -> pin.SE3:
         v = self.virtual
+        if self.lead_s > 0.0:  # facility.kuka_lead_s: the pose lead_s ahead at the current twist
+            return self._flange_target_of(se3(v.pos_m + self.lead_s * v.linvel_mps,
+                                              pin.exp3(self.lead_s * v.angvel_radps) @ v.R))
         return self._flange_target_of(se3(v.pos_m, v.R))
 
     def hold(self) -> None:

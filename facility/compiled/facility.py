@@ -60,6 +60,8 @@ def facility_cycle(plant, controller, trajectory, supervisor):
         why = contact_why_not(plant)
         if why is not None:
             return why
+    if plant.kuka_lead_s > 0.0:  # issue 13 (cont3): FacilityPlant.flange_target / ClientSide._target's lead
+        return "the KUKAs' lead (facility.kuka_lead_s) has no compiled form: the readable stages run it"
     if plant.integrator.mode != "momentum":
         return f"the {plant.integrator.mode} form of the virtual base has no compiled form (the momentum form has)"
     fr = plant._friction

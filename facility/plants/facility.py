@@ -73,6 +73,17 @@ KUKA_JOINTS = tuple(f"kuka_a{i}" for i in range(1, 7))
 KUKA_HOME_CLIENT_DEG = (0.0, -80.0, 110.0, 0.0, -30.0, -90.0)
 
 
+def led_state(state: ServicerState, lead_s: float) -> ServicerState:
+    """The virtual base ``lead_s`` [s] ahead at its current twist (inertial): p + lead v,
+    R exp(lead w) (the rotation's exact constant-rate step, w inertial); joints as given."""
+    q = state.base_quat_wxyz
+    R = pin.exp3(lead_s * np.asarray(state.base_ang_vel_radps, float)) @ pin.Quaternion(q[0], q[1], q[2], q[3]).normalized().matrix()
+    qn = pin.Quaternion(R)
+    return ServicerState(np.asarray(state.base_pos_m, float) + lead_s * np.asarray(state.base_lin_vel_mps, float),
+                         np.array([qn.w, qn.x, qn.y, qn.z]), state.base_lin_vel_mps, state.base_ang_vel_radps,
+                         state.q_rad, state.qd_radps)
+
+
 class FacilityPlant(MujocoPlant):
     """The emulated OOS-SIM facility, driven by the same loop and controller as orbit."""
 
@@ -107,6 +118,7 @@ class FacilityPlant(MujocoPlant):
         self.kuka = KukaRig(m, KUKA_PREFIX, cfg, dt_s, self._kuka_home(), max_extra_delay_periods=max_extra_delay)
         self.kin, self.ik, self.cmd = self.kuka.kin, self.kuka.ik, self.kuka.cmd
         self._q_kuka_home = self.kuka.q_home
+        self.kuka_lead_s = float(cfg.kuka_lead_s)  # issue 13: the command path's latency compensation (flange_target)
         self.servicer_model = pinocchio_servicer(satellite, mount, tool)
         self.integrator = VirtualBaseIntegrator(self.servicer_model, dt_s, mode=cfg.base_integrator,
                                                 initial_momentum=np.asarray(cfg.initial_momentum if initial_momentum is None
@@ -326,7 +338,10 @@ class FacilityPlant(MujocoPlant):
         self.lwr.drive(d, tau_d, meas)
 
     def flange_target(self, state: ServicerState) -> pin.SE3:
-        """Where the KUKA flange must be (KUKA base frame) for the virtual base ``state``."""
+        """Where the KUKA flange must be (KUKA base frame) for the virtual base ``state``; with
+        ``facility.kuka_lead_s`` > 0, for the base predicted that far ahead (``led_state``)."""
+        if self.kuka_lead_s > 0.0:
+            state = led_state(state, self.kuka_lead_s)
         # T_kukabase_lab T_lab_inertial T_inertial_sat T_sat_mount T_lwrbase_flange, compiled
         # (facility.kuka_ik.kernels.flange_target_into: the compiled cycle's send cycles call it too)
         R, p = np.empty((3, 3)), np.empty(3)

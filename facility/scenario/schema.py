@@ -143,6 +143,11 @@ class FacilityCfg(Strict):
     kuka_interpolate: bool = Field(True, description="interpolate linearly between delivered KUKA commands")
     kuka_home_deg: tuple[float, ...] | None = Field(None, description="KUKA start configuration [deg]; default: kuka.xml keyframe home")
     kuka_servo: KukaServoCfg = KukaServoCfg()
+    # issue 13: the KUKAs render the virtual bodies late by their command path's latency (the
+    # interpolating interface's period T at kuka_delay_periods 0: 4.0 ms identified at the RSI's
+    # 4 ms, docs/contact.md "What is left of contact_push"); a lead predicts each body's pose that
+    # far ahead at its current twist, as a delay-compensating facility would. 0: off.
+    kuka_lead_s: float = Field(0.0, ge=0.0, le=0.1, allow_inf_nan=False, description="command both KUKAs (the servicer's and, with a client, the client's) with their virtual body's pose predicted this far ahead at its current twist [s]: a compensation of the command path's latency (identified: the command period at kuka_delay_periods 0, docs/contact.md); 0: the current pose (off). Readable stages only")
     base_integrator: Literal["momentum", "acceleration"] = Field("momentum", description="virtual base: momentum form (default) or acceleration form of eq. 1's first row")
     initial_momentum: tuple[float, ...] = Field((0.0,) * 6, description="kept for old scenarios: the servicer's initial momentum, as the top-level initial_momentum (which both plants use); give one of the two")
     gravity_compensation: bool = Field(True, description="add g(q) for the LWR base's current orientation in the lab")

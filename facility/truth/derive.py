@@ -96,6 +96,7 @@ _FACILITY_WHY = {
     "kuka_interpolate": "the KUKA's command interpolation",
     "kuka_home_deg": "the KUKA's start configuration",
     "kuka_servo": "the KUKA's joint servo",
+    "kuka_lead_s": "the KUKAs' latency compensation (a lead on their commanded pose)",
     "base_integrator": "the facility computer's virtual-base integrator: in orbit the base is a free body",
     "gravity_compensation": "the lab's gravity compensation: no gravity in orbit",
     "feasibility_check": "the KUKA's pre-run feasibility check",
