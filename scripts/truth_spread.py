@@ -14,7 +14,13 @@ once per variant, each changing one thing no physical argument says should move 
   1000 iterations, or 1e-6 in up to 20 (default 1e-8, 100);
 * ``sensors``: the LWR's sensors of scenarios/hil_jt_sensor_faults.yaml (20-bit encoders on
   both sides, 0.05 N m white noise on the torque sensors read in 0.01 N m steps; seed 1)
-  instead of ideal ones.
+  instead of ideal ones;
+* ``grasp_5.1mm``, ``grasp_speed_5.1mmps`` (with a gripper): the gripper's closing distance or
+  speed 2 % wider (5.1 mm, 5.1 mm/s instead of 5 and 5): how much the settled stack depends on
+  the instant the approach crosses the closing condition;
+* ``capture_at_facility`` (with a gripper and ``--facility RUN``): the truth's gripper closes at
+  the facility run's capture instant (``close_at_t_s``) instead of on its own distance and
+  speed: the truth the facility would be compared with if both plants grasped at once.
 
 For each it prints issue 13's two figures: the client's velocity after the contact (contact
 scenarios: the summary's ``contact.client_linvel_after_mps``; with a gripper: the mean of
@@ -76,6 +82,12 @@ def _sensors(data):
     data["seed"] = 1
 
 
+def _gripper(**fields):
+    def over(data):
+        data["client"]["gripper"].update(fields)
+    return over
+
+
 # name: (edit of the truth's scenario data or None, edit of the MjSpec before compiling or None)
 VARIANTS = {
     "nominal": (None, None),
@@ -86,7 +98,11 @@ VARIANTS = {
     "solver_tight": (None, _opt(tolerance=1e-12, iterations=1000)),
     "solver_loose": (None, _opt(tolerance=1e-6, iterations=20)),
     "sensors": (_sensors, None),
+    "grasp_5.1mm": (_gripper(max_distance_m=0.0051), None),
+    "grasp_speed_5.1mmps": (_gripper(max_speed_mps=0.0051), None),
+    "capture_at_facility": (None, None),  # its edit needs --facility: set in main()
 }
+GRIPPER_ONLY = ("grasp_5.1mm", "grasp_speed_5.1mmps", "capture_at_facility")
 
 
 def truth_scenario(facility_path: Path, edit=None):
@@ -174,7 +190,20 @@ def main(argv=None) -> int:
         print(f"error: unknown variant(s) {bad}; --list names them", file=sys.stderr)
         return 2
     path = Path(a.scenario) if a.scenario.endswith(".yaml") else ROOT / "scenarios" / f"{a.scenario}.yaml"
-    names = ["nominal"] + [n for n in (a.variants or VARIANTS) if n != "nominal"]
+    has_gripper = load_scenario(path).client is not None and load_scenario(path).client.gripper is not None
+    names = ["nominal"] + [n for n in (a.variants or VARIANTS) if n != "nominal"
+                           and (has_gripper or n not in GRIPPER_ONLY)]
+    if "capture_at_facility" in names:
+        t_cap = None
+        if a.facility is not None:
+            t_cap = json.loads((a.facility / "summary.json").read_text()).get("contact", {}).get("capture_t_s")
+        if t_cap is None:
+            if a.variants:
+                print("error: capture_at_facility needs --facility RUN of a run that captured", file=sys.stderr)
+                return 2
+            names.remove("capture_at_facility")
+        else:
+            VARIANTS["capture_at_facility"] = (_gripper(close_at_t_s=float(t_cap)), None)
     out = a.out or Path(tempfile.mkdtemp(prefix="truth_spread_"))
     ref = run_variant(path, "nominal", out)
     print(f"# {path.name}: orbit truth and its variants (runs in {out})")
@@ -183,8 +212,10 @@ def main(argv=None) -> int:
         f = ref if n == "nominal" else run_variant(path, n, out)
         text, rv, rb = _line(n, f, ref)
         print(text, flush=True)
-        worst_v, worst_b = max(worst_v, rv), max(worst_b, abs(rb))
-    print(f"spread (largest over the variants): client velocity {worst_v:.2f} %, base displacement {worst_b:.2f} %")
+        if n not in GRIPPER_ONLY:  # those change the grasp on purpose: sensitivities, not spread
+            worst_v, worst_b = max(worst_v, rv), max(worst_b, abs(rb))
+    print(f"spread (largest over the variants but the grasp's): client velocity {worst_v:.2f} %, "
+          f"base displacement {worst_b:.2f} %")
     if a.facility is not None:
         f = figures(a.facility)
         print(_line("facility", f, ref)[0])
