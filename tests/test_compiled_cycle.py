@@ -72,6 +72,41 @@ def test_pinocchio_writes_its_mass_matrix_and_bias_in_place():
     assert np.array_equal(M, fm.data.M) and np.any(nle != 0.0)
 
 
+
+@pytest.mark.parametrize("offset", [False, True])
+def test_the_pass_places_the_tool_frame_and_its_jacobian_as_pinocchio_does(offset):
+    """reference_pass._frame_terms against pin.updateFramePlacement and getFrameJacobian(LOCAL_WORLD_ALIGNED),
+    bit for bit, on random configurations; with ``offset`` on a frame placed off its joint (rotated and
+    translated: the scenarios' tool frame is the flange, placed at the identity), and on a frame of the
+    arm's first joint (joint 2), whose Jacobian has columns outside its support (zero)."""
+    from facility.build import build
+    from facility.compiled import reference_pass as RP
+
+    fm = build(load_scenario(SCENARIO_DIR / "paper_sim_jt.yaml")).controller.model
+    pm = fm.model.copy()
+    fids = [fm.ee_frame_id]
+    if offset:
+        rng = np.random.default_rng(7)
+        for joint in (pm.frames[fm.ee_frame_id].parentJoint, 2):
+            placement = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(0.0, 0.2, 3))
+            fids.append(pm.addFrame(pin.Frame(f"probe{joint}", joint, 0, placement, pin.FrameType.OP_FRAME)))
+    pd = pm.createData()
+    rng = np.random.default_rng(11)
+    for fid in fids:
+        fx, px = np.zeros(RP.X_SIZE, dtype=np.int64), np.zeros(RP.PX_SIZE)
+        RP.bind_tables(fx, px, pm, pd, fid, np.zeros(4), np.zeros(4, dtype=np.int64))
+        assert fx[RP.X_SUPPORT:RP.X_SUPPORT + RP.NV].sum() == (RP.NV if fid != fids[-1] or not offset else 6 + 1)  # joint 2: the arm's first
+        for _ in range(50):
+            q, v = pin.integrate(pm, pin.neutral(pm), rng.normal(size=pm.nv)), rng.normal(size=pm.nv)
+            pin.computeAllTerms(pm, pd, q, v)
+            RP._frame_terms(fx, px)
+            oMf = pd.oMf[fid].copy()  # what the pass wrote into Data
+            H = pin.updateFramePlacement(pm, pd, fid).homogeneous
+            J = pin.getFrameJacobian(pm, pd, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            assert np.array_equal(px[RP.PX_H:RP.PX_H + 16].reshape(4, 4), H)
+            assert np.array_equal(oMf.homogeneous, H)
+            assert np.array_equal(px[RP.PX_J:RP.PX_J + 6 * RP.NV].reshape(6, RP.NV), J)
+
 # The move starts at t = 1 s: 2.5 s covers the rest phase and 1.5 s of motion (~5 mm).
 @pytest.mark.parametrize("name", ["paper_sim_jt", "paper_sim_fl", "paper_sim_jt_flex", "paper_sim_fl_flex"])
 def test_compiled_cycle_gives_the_readable_trace_bit_for_bit(name, tmp_path):

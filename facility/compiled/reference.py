@@ -167,7 +167,7 @@ class ReferenceCycle:
         self.traj = pack_trajectory(inner.relative if self.relative else inner)
         self._zeros_nv = np.zeros(fm.model.nv)
         self._zeros6 = np.zeros(6)  # the JT law's unused J' v (reference_pass.free_pass's drift argument)
-        self.fx = None  # reference_pass's table (make_step)
+        self.fx, self.px, self.fx_addr = None, None, 0  # reference_pass's tables and fx's address (make_step)
         self.cycle_us_column = 55 + (14 if lwr.flexible else 0)  # the row's first column after the readable ones
         self.contact = None  # facility.compiled.contact: a client, arm.tool or a target-relative reference
         if plant.client is not None or plant.tool is not None or self.relative:
@@ -234,8 +234,9 @@ class ReferenceCycle:
 
         blk, pm, pd, fid = self.w.block, self.fm.model, self.fm.data, self.fm.ee_frame_id
         ws, ix, nv, n = self.w.ws, self.w.ix, pm.nv, self.fm.n
-        J = pin.getFrameJacobian(pm, pd, fid, _LWA)  # for their types only (C-ordered 6 x nv, 4 x 4)
-        H = pin.updateFramePlacement(pm, pd, fid).homogeneous
+        self.px = px = np.zeros(RP.PX_SIZE)  # the pass's tool Jacobian and pose (reference_pass._frame_terms)
+        J = px[RP.PX_J:RP.PX_J + 6 * nv].reshape(6, nv)  # the views the pass passes (C-ordered 6 x nv, 4 x 4)
+        H = px[RP.PX_H:RP.PX_H + 16].reshape(4, 4)
         M, J_star, L_s = blk(K.B_M).reshape(nv, nv), blk(K.B_JS).reshape(6, n), blk(K.B_LS).reshape(n, n)
         v = {b: blk(b) for b in (K.B_EET, K.B_RTW, K.B_RACC, K.B_ERR, K.B_KP, K.B_KD, K.B_MINV, K.B_DN, K.B_QD, K.B_TAU)}
         sv, d = self.supervisor, self.plant.data
@@ -256,8 +257,10 @@ class ReferenceCycle:
         if cs is None:
             kern[RP.X_ACT] = at(K.actuate_step_into, (ws, ix, self.qpos, self.qvel, self.ctrl, row, sv.warn,
                                                       sv.warn_mask, 0.0) + ints, "int64")
-            return RP.pass_table(self.plant.model, d, sv.warn, sv.warn_mask, kern, self.step_fn, self.quat2mat,
-                                 self.traj)
+            fx = RP.pass_table(self.plant.model, d, sv.warn, sv.warn_mask, kern, self.step_fn, self.quat2mat,
+                               self.traj)
+            RP.bind_tables(fx, px, pm, pd, fid, ws, ix)
+            return fx
         cws, cix = cs.cws, cs.cix
         if self.relative:
             kern[RP.X_TASKREL] = at(CK.task_relative_into, (ws, ix, cws, cix, J, H, self.traj, 0.0, cs.site_xpos,
@@ -267,47 +270,60 @@ class ReferenceCycle:
         kern[RP.X_CSTEP] = at(CK.contact_step_into, (
             ws, ix, cws, cix, self.qpos, self.qvel, self.ctrl, row, sv.warn, sv.warn_mask, 0.0) + ints + (
             cs.xfrc, cs.xpos, cs.xmat, cs.xipos, cs.site_xpos, cs.site_xmat, cs.time_v, cs.cfn), "int64")
-        return RP.pass_table(self.plant.model, d, sv.warn, sv.warn_mask, kern, self.step_fn, self.quat2mat,
-                             self.traj, (cs.fwd, cs.objvel), cs.time_v)
+        fx = RP.pass_table(self.plant.model, d, sv.warn, sv.warn_mask, kern, self.step_fn, self.quat2mat,
+                           self.traj, (cs.fwd, cs.objvel), cs.time_v)
+        RP.bind_tables(fx, px, pm, pd, fid, ws, ix, cws, cix)
+        return fx
 
     def make_step(self, marks: np.ndarray | None = None):
         """The per-cycle function: (t_s, row) -> the supervisor's code. With ``marks`` (int64 (2,))
         it also writes the perf_counter_ns after the reference sample and after the Pinocchio calls.
 
-        One compiled call after Pinocchio's (facility.compiled.reference_pass): ``free_pass``, or
-        ``contact_pass`` with the Python glue of the contact stages (ContactStages.after) on the cycles
-        that need it."""
+        One Pinocchio call (computeAllTerms; FL adds the frame placement, forwardKinematics and the classical
+        acceleration for J' v), then one compiled call (facility.compiled.reference_pass) on the tables at
+        ``fx_addr``: ``free_pass``, or ``contact_pass`` with the Python glue of the contact stages
+        (ContactStages.after) on the cycles that need it. The tool frame's placement and Jacobian are the pass's
+        (reference_pass._frame_terms, from Data.oMi and Data.J), not two more Python calls."""
         from facility.compiled import reference_pass as RP
 
         self.fx = fx = self._pass_table()
-        ws, ix = self.w.ws, self.w.ix
+        self.fx_addr = fxa = int(fx.ctypes.data)  # fx and px live as long as the cycle (self.fx, self.px)
         pm, pd, fid = self.fm.model, self.fm.data, self.fm.ee_frame_id
         q_pin, v_pin = self.q_pin, self.v_pin
-        M_pin, nle = self.M_pin, self.nle
-        all_terms, placement, jacobian = pin.computeAllTerms, pin.updateFramePlacement, pin.getFrameJacobian
+        all_terms, placement = pin.computeAllTerms, pin.updateFramePlacement
         fk, acc = pin.forwardKinematics, pin.getFrameClassicalAcceleration
-        zeros_nv, zeros6, fl = self._zeros_nv, self._zeros6, self.fl
+        zeros_nv, zeros6 = self._zeros_nv, self._zeros6
         perf = __import__("time").perf_counter_ns
         cs = self.contact
+        if cs is None and not self.fl and marks is None:
+            run = RP.free_pass
+
+            def step(t_s, row):  # the JT law, unprofiled: the paper's and the sweeps' cycle
+                all_terms(pm, pd, q_pin, v_pin)
+                return run(fxa, zeros6, row, t_s)
+
+            return step
+
+        def pinocchio():
+            all_terms(pm, pd, q_pin, v_pin)
+            if self.fl:  # J' v (FreeFloatingModel.drift_acceleration), which reads Data.oMf: placed first
+                placement(pm, pd, fid)
+                fk(pm, pd, q_pin, v_pin, zeros_nv)
+                return acc(pm, pd, fid, _LWA).vector
+            return zeros6
+
         if cs is None:
             run = RP.free_pass
 
-            def step(t_s, row):
+            def free_step(t_s, row):
                 if marks is not None:
                     marks[0] = perf()
-                all_terms(pm, pd, q_pin, v_pin)
-                H = placement(pm, pd, fid).homogeneous
-                J = jacobian(pm, pd, fid, _LWA)
-                drift = zeros6
-                if fl:
-                    fk(pm, pd, q_pin, v_pin, zeros_nv)  # J' v (FreeFloatingModel.drift_acceleration)
-                    drift = acc(pm, pd, fid, _LWA).vector
+                drift = pinocchio()
                 if marks is not None:
                     marks[1] = perf()
-                return run(ws, ix, fx, M_pin, nle, J, H, drift, row, t_s)
+                return run(fxa, drift, row, t_s)
 
-            return step
-        cws, cix = cs.cws, cs.cix
+            return free_step
         run = RP.contact_pass
         latch = self.latch
         data, probe = cs.d, cs.probe
@@ -319,16 +335,10 @@ class ReferenceCycle:
                     latch(t_s)
             if marks is not None:
                 marks[0] = perf()
-            all_terms(pm, pd, q_pin, v_pin)
-            H = placement(pm, pd, fid).homogeneous
-            J = jacobian(pm, pd, fid, _LWA)
-            drift = zeros6
-            if fl:
-                fk(pm, pd, q_pin, v_pin, zeros_nv)  # J' v (FreeFloatingModel.drift_acceleration)
-                drift = acc(pm, pd, fid, _LWA).vector
+            drift = pinocchio()
             if marks is not None:
                 marks[1] = perf()
-            code = run(ws, ix, fx, cws, cix, M_pin, nle, J, H, drift, row, t_s)
+            code = run(fxa, drift, row, t_s)
             if code < -1 or (code == -1 and probe and data.ncon):
                 cs.defer(code)
                 return -1

@@ -167,15 +167,11 @@ def _compile_in_background(kind: str = "reference", contact: bool = False) -> No
 
 
 def _pass_types(contact: bool) -> tuple:
-    """numba types of reference_pass.free_pass's (or contact_pass's) arguments as the cycle passes them:
-    the workspace and tables (1-D C), Pinocchio's mass matrix (Fortran-ordered), bias, Jacobian and
-    placement (C-ordered), J' v, the trace row and t_s."""
-    import numba
+    """numba types of reference_pass.free_pass's (or contact_pass's) arguments as the cycle passes them
+    (reference_pass.pass_arg_types: its tables' address, J' v, the trace row and t_s)."""
+    from facility.compiled import reference_pass as RP
 
-    f64, i64 = np.zeros(2), np.zeros(2, dtype=np.int64)
-    pin_args = (np.asfortranarray(np.zeros((13, 13))), np.zeros(13), np.zeros((6, 13)), np.zeros((4, 4)), np.zeros(6))
-    args = (f64, i64, i64) + ((f64, i64) if contact else ()) + pin_args + (f64, 0.0)
-    return tuple(numba.typeof(a) for a in args)
+    return RP.pass_arg_types(contact)
 
 
 def warm_up(flexible: bool, law: str) -> None:
