@@ -1,7 +1,8 @@
 """Paced mode: run paper_hil_jt against the wall clock at 1 kHz and report period errors.
 
     python benchmarks/bench_paced.py [--seconds 60] [--scenario FILE] [--pacing spin,sleep-spin]
-                                     [--cycle readable|auto|compiled] [--meter]
+                                     [--cycle readable|auto|compiled] [--meter] [--cpu N] [--nice N]
+                                     [--mlock] [--fifo PRIO] [--gc-freeze]
 
 Prints the lateness of each cycle's start against its absolute deadline (p50, p99,
 p99.9, max), the slack left before each deadline, the overrun count, and which of the
@@ -22,6 +23,10 @@ context switch and no fault that the meter did not see is invisible to this gues
 hypervisor descheduled our vCPU alone: the steal time of /proc/stat, printed per run). The
 loop itself runs with the collector disabled (facility.compiled.runner, rt_loop.loop): the
 collections counted over the run are printed too.
+
+``--cpu``, ``--nice``, ``--mlock``, ``--fifo`` and ``--gc-freeze`` set the loop process's CPU affinity, nice
+value, memory lock, scheduling class and collector freeze before the loop (each reported as granted or
+refused, none required), to measure what each does against preemption on a shared machine.
 """
 
 from __future__ import annotations
@@ -57,6 +62,15 @@ def main() -> int:
                     help="the 1 ms cycle (facility.compiled); the compiled one runs the supervisor's check "
                          "too (about 1 us), the readable one here does not")
     ap.add_argument("--meter", action="store_true", help="run the hiccup meter beside the loop and attribute stalls")
+    ap.add_argument("--cpu", type=int, default=None,
+                    help="pin this process (the loop) to this CPU (os.sched_setaffinity); the meter gets the others")
+    ap.add_argument("--nice", type=int, default=0, help="add this to the loop process's nice value (< 0 needs "
+                    "CAP_SYS_NICE: reported, never required)")
+    ap.add_argument("--mlock", action="store_true", help="mlockall(MCL_CURRENT | MCL_FUTURE) before the loop")
+    ap.add_argument("--fifo", type=int, default=0, help="SCHED_FIFO at this priority for the loop (spin included: "
+                    "the kernel's real-time throttling applies; reported, never required)")
+    ap.add_argument("--gc-freeze", action="store_true", help="gc.freeze() before the loop (it runs with the "
+                    "collector disabled anyway: facility.compiled.runner)")
     args = ap.parse_args()
     for strategy in args.pacing.split(","):
         run_one(args, strategy)
@@ -87,13 +101,16 @@ def run_one(args, strategy: str) -> None:
         if compiled is None and args.cycle == "compiled":
             raise SystemExit(f"no compiled cycle: {why}")
     clock = CountingClock(scn.dt_s, steps, strategy=strategy)
-    meter = Meter(args.seconds + 5.0) if args.meter else None
+    meter = Meter(args.seconds + 5.0, args.cpu) if args.meter else None
+    settings = apply_settings(args)
+    print(f"  loop process settings: {settings}")
     steal0, gc0 = _steal_ticks(), sum(st["collections"] for st in gc.get_stats())
     if compiled is not None:
         res = run_compiled_loop(compiled, steps, scn.dt_s, rec, clock)
     else:
         res = run_loop(plant, setup.controller, setup.trajectory, steps, scn.dt_s, rec, clock)
     steal1, gc1 = _steal_ticks(), sum(st["collections"] for st in gc.get_stats())
+    undo_settings(settings)
     gaps = meter.result() if meter is not None else None
     print(f"  cycle: {res.path}")
     late = np.asarray(clock.lateness_ns, float) / 1e3
@@ -107,6 +124,8 @@ def run_one(args, strategy: str) -> None:
     print(f"  slack before the next deadline [us]: p50 {np.percentile(slack, 50):.1f}  "
           f"p1 {np.percentile(slack, 1):.1f}  min {slack.min():.1f}")
     print(f"  cycle compute [us]: p50 {np.percentile(cyc, 50):.1f}  p99 {np.percentile(cyc, 99):.1f}  max {cyc.max():.1f}")
+    print(f"  first cycle: start {late[0]:.1f} us late, compute {cyc[0]:.1f} us; second: start {late[1]:.1f} us "
+          f"late, compute {cyc[1]:.1f} us")
     print(f"  overruns (> {clock.overrun_tol_ns / 1e3:g} us late or past the deadline): {clock.overruns}; "
           f"cycles later than 500 us: {(late > 500).sum()}")
     tick = os.sysconf("SC_CLK_TCK")
@@ -114,6 +133,58 @@ def run_one(args, strategy: str) -> None:
           f"garbage collections {gc1 - gc0}")
     report_stalls(clock, cyc, late, gaps)
     print()
+
+
+def apply_settings(args) -> dict:
+    """The loop process's CPU, nice, memory lock and scheduling class as asked; what was granted (never required)."""
+    import ctypes
+
+    got: dict = {}
+    if args.cpu is not None:
+        try:
+            os.sched_setaffinity(0, {args.cpu})
+            got["cpu"] = sorted(os.sched_getaffinity(0))
+        except OSError as exc:
+            got["cpu"] = f"refused: {exc}"
+    if args.nice:
+        try:
+            got["nice"] = os.nice(args.nice)
+        except OSError as exc:
+            got["nice"] = f"refused: {exc}"
+    if args.mlock:
+        libc = ctypes.CDLL(None, use_errno=True)
+        MCL_CURRENT, MCL_FUTURE = 1, 2
+        ok = libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0
+        got["mlockall"] = True if ok else f"refused: {os.strerror(ctypes.get_errno())}"
+    if args.fifo:
+        try:
+            got["_policy"] = (os.sched_getscheduler(0), os.sched_getparam(0))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.fifo))
+            rt = Path("/proc/sys/kernel/sched_rt_runtime_us")
+            got["sched_fifo"] = f"granted (sched_rt_runtime_us {rt.read_text().strip() if rt.exists() else '?'})"
+        except OSError as exc:
+            got["sched_fifo"] = f"refused: {exc}"
+    if args.gc_freeze:
+        gc.collect()
+        gc.freeze()
+        got["gc_freeze"] = gc.get_freeze_count()
+    return got
+
+
+def undo_settings(got: dict) -> None:
+    """Back to the normal scheduling class and unlocked memory (the process goes on to report)."""
+    import ctypes
+
+    if "_policy" in got:
+        policy, param = got.pop("_policy")
+        try:
+            os.sched_setscheduler(0, policy, param)
+        except OSError:
+            pass
+    if got.get("mlockall") is True:
+        ctypes.CDLL(None).munlockall()
+    if "gc_freeze" in got:
+        gc.unfreeze()
 
 
 class CountingClock(PacedClock):
@@ -226,9 +297,12 @@ print(json.dumps([[int(a), int(b)] for a, b in zip(starts[:n], gaps[:n])]), flus
 class Meter:
     """The hiccup meter: a separate process spinning for ``seconds`` (started before the loop, it returns after it)."""
 
-    def __init__(self, seconds: float) -> None:
+    def __init__(self, seconds: float, loop_cpu: int | None = None) -> None:
         self.proc = subprocess.Popen([sys.executable, "-c", _METER, str(seconds)], stdout=subprocess.PIPE, text=True,
                                      cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        others = (os.sched_getaffinity(0) - {loop_cpu}) if loop_cpu is not None else set()
+        if others:  # the meter off the loop's CPU
+            os.sched_setaffinity(self.proc.pid, others)
         if self.proc.stdout.readline().strip() != "ready":
             raise SystemExit("the hiccup meter did not start")
 

@@ -40,12 +40,16 @@ def run_compiled_loop(cycle, steps: int, dt_s: float, recorder, clock, stop: Sto
     step = cycle.make_step(marks)
     flush = recorder.flush_rows
     row_of = recorder.row
+    refusable = hasattr(cycle, "refused")  # the facility's cycle; the reference's has no Python stage that refuses
     gc_was_enabled = gc.isenabled()
     gc.disable()  # a collector pass inside the loop stalls it for milliseconds
-    clock.start()
     t_start = time.perf_counter()
     try:
+        # The first cycle's sensing before the clock starts: it is no cycle's work (the loop's first deadline is
+        # t0), and a paced run's first cycle started late by it (634 us on a quiet machine, paper_hil_jt).
         cycle.sense()
+        clock.start()
+        t_start = time.perf_counter()
         for k in range(steps):
             clock.wait(k)
             t0 = perf()
@@ -53,7 +57,7 @@ def run_compiled_loop(cycle, steps: int, dt_s: float, recorder, clock, stop: Sto
             code = step(k * dt_s, row)
             t8 = perf()
             row[c] = (t8 - t0) * 1e-3
-            refused = getattr(cycle, "refused", None)  # a Python stage's SafetyStop (the facility's KUKA IK)
+            refused = cycle.refused if refusable else None  # a Python stage's SafetyStop (the facility's KUKA IK)
             if code >= 0 or refused is not None:
                 cycle.sync(code if code >= 0 else None)
                 # As the readable loop: the stage's own failure is the cause unless the row broke a rule too.
