@@ -295,30 +295,19 @@ class ReferenceCycle:
         zeros_nv, zeros6 = self._zeros_nv, self._zeros6
         perf = __import__("time").perf_counter_ns
         cs = self.contact
-        if cs is None and not self.fl and marks is None:
-            run = RP.free_pass
-
-            def step(t_s, row):  # the JT law, unprofiled: the paper's and the sweeps' cycle
-                all_terms(pm, pd, q_pin, v_pin)
-                return run(fxa, zeros6, row, t_s)
-
-            return step
-
-        def pinocchio():
-            all_terms(pm, pd, q_pin, v_pin)
-            if self.fl:  # J' v (FreeFloatingModel.drift_acceleration), which reads Data.oMf: placed first
-                placement(pm, pd, fid)
-                fk(pm, pd, q_pin, v_pin, zeros_nv)
-                return acc(pm, pd, fid, _LWA).vector
-            return zeros6
-
+        fl = self.fl
         if cs is None:
             run = RP.free_pass
 
             def free_step(t_s, row):
                 if marks is not None:
                     marks[0] = perf()
-                drift = pinocchio()
+                all_terms(pm, pd, q_pin, v_pin)
+                drift = zeros6
+                if fl:  # J' v (FreeFloatingModel.drift_acceleration), which reads Data.oMf: placed first
+                    placement(pm, pd, fid)
+                    fk(pm, pd, q_pin, v_pin, zeros_nv)
+                    drift = acc(pm, pd, fid, _LWA).vector
                 if marks is not None:
                     marks[1] = perf()
                 return run(fxa, drift, row, t_s)
@@ -335,7 +324,12 @@ class ReferenceCycle:
                     latch(t_s)
             if marks is not None:
                 marks[0] = perf()
-            drift = pinocchio()
+            all_terms(pm, pd, q_pin, v_pin)
+            drift = zeros6
+            if fl:  # as free_step
+                placement(pm, pd, fid)
+                fk(pm, pd, q_pin, v_pin, zeros_nv)
+                drift = acc(pm, pd, fid, _LWA).vector
             if marks is not None:
                 marks[1] = perf()
             code = run(fxa, drift, row, t_s)
