@@ -41,7 +41,7 @@ def _dispatchers(scn) -> list:
         from facility.kuka_ik import kernels as ikk
 
         out += [fk.servo_into, fk.solve6, fk.momentum_form_advance, fk.rotate_t_into, ikk.ik_solve_into,
-                ikk.rig_command_into]
+                ikk.flange_target_into]
     if _wrench_feedback(scn):
         from facility.base_integrator.wrench import wrench_impulse_into
 

@@ -406,7 +406,16 @@ def flange_target_into(A_R, A_p, pos, quat_wxyz, B_R, B_p, R_out, p_out):
 
 
 def warm_up() -> None:
-    """Compile (or load) the IK kernels for the types a run passes (float64 C arrays, a float period)."""
+    """Compile (or load) the IK kernels the readable stages call from Python, for the types a run
+    passes (float64 C arrays): ``ik_solve_into`` (KukaIK.solve: the send cycles and the feasibility
+    check) and ``flange_target_into`` (FacilityPlant.flange_target).
+
+    Not here, on purpose (cold start, issue 15): ``rig_command_into``, which only the compiled
+    cycle calls, from inside facility.compiled.facility_kernels.kuka_ik_into (compiled with it,
+    in the background on a cold cache: facility.compiled.warmup), and ``fk_into`` /
+    ``jacobian_local_into``, which no run calls (tests do): each compiled eagerly here cost the
+    first run ~2-4 s of CPU (numba's compile events) for code it never ran.
+    """
     from facility.kuka_ik.ik import KUKA_HOME_Q_RAD, IKSettings, KukaKinematics
 
     kin = KukaKinematics()
@@ -414,10 +423,7 @@ def warm_up() -> None:
     T = kin.fk(KUKA_HOME_Q_RAD)
     R, p = np.ascontiguousarray(T.rotation), np.ascontiguousarray(T.translation)
     q, st = np.empty(N_JOINTS), np.empty(4)
-    rig_command_into(P, R, p, KUKA_HOME_Q_RAD.copy(), KUKA_HOME_Q_RAD.copy(), 0.004, q, st)
-    ik_solve_into(P, R, p, KUKA_HOME_Q_RAD.copy(), q, st)  # KukaIK.solve's own call (the feasibility check)
-    fk_into(P, q, R.copy(), p.copy())
-    jacobian_local_into(P, q, np.empty((6, N_JOINTS)))
+    ik_solve_into(P, R, p, KUKA_HOME_Q_RAD.copy(), q, st)
     e3 = np.eye(3)
     flange_target_into(e3, np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), e3, np.zeros(3), e3.copy(),
                        np.zeros(3))
