@@ -12,7 +12,7 @@ from numba import njit
 from controllers.kernels import quat_wxyz_from_matrix_into
 
 __all__ = ["as_index", "torque_loop_into", "servo_into", "rotate_t_into", "pose_chain_into", "momentum_form_advance",
-           "base_twist_from_momentum", "record_row_into", "solve6", "warm_up"]
+           "base_twist_from_momentum", "record_row_into", "solve6", "warm_up", "warm_up_lab"]
 
 
 def as_index(addresses) -> slice | np.ndarray:
@@ -97,8 +97,15 @@ def warm_up(facility_plant: bool = True, flexible: bool = True, laws=None) -> No
                     np.zeros(3), np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), np.eye(3), z)
     if flexible:
         torque_loop_into(z, z, z, 1.0, 0.01, z + 1, z.copy())
-    if not facility_plant:
-        return
+    if facility_plant:
+        warm_up_lab()
+
+
+def warm_up_lab() -> None:
+    """The lab's kernels of ``warm_up`` (KUKA servo, pose chain, 6x6 solve, R^T g, momentum-form
+    virtual base, the compiled KUKA IK): a part of their own, so that a cold start can compile them
+    in a second process while this one compiles the controllers' (facility.warmup)."""
+    z = np.zeros(6)
     servo_into(z, z, z, z, z, z, z, z, z.copy(), 0.001, z + 1, z.copy())
     pose_chain_into(np.eye(3), np.zeros(3), np.zeros(3), np.eye(3).ravel(), np.eye(3), np.zeros(3),
                     np.zeros(3), np.eye(3))

@@ -18,7 +18,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["warm_up_for", "COMPILE_MESSAGE"]
+__all__ = ["warm_up_for", "warm_up_check_row", "COMPILE_MESSAGE"]
 
 COMPILE_MESSAGE = ("compiling the 1 ms kernels, first run only (about 25 s on 2 cores; "
                    "later runs load them from numba's cache)")
@@ -128,17 +128,29 @@ def _cache_missing(dispatchers) -> bool:
     return False
 
 
-def _compile(scn) -> None:
-    from facility.kernels import warm_up
+def warm_up_check_row() -> None:
+    """The supervisor's check, with the types it is called with (MuJoCo's warning counters are a
+    strided int32 view)."""
     from facility.safety.supervisor import check_row
 
-    laws = (scn.controller.type,) if scn.controller.type in ("jacobian_transpose", "feedback_linearization") else None
-    warm_up(facility_plant=scn.plant == "facility", flexible=scn.arm.joints == "flexible", laws=laws)
-    # The supervisor's check, with the types it is called with (MuJoCo's warning counters
-    # are a strided int32 view).
     warn = np.zeros(4, dtype=np.int32)[::2]
     check_row(np.zeros(3), np.zeros(3), np.ones(3), np.zeros((0, 4), dtype=np.int64), np.zeros(0), np.zeros(0),
               warn, np.ones(len(warn), dtype=np.bool_), np.zeros(4))
+
+
+def _compile(scn, helper=None) -> None:
+    """Every kernel ``scn`` uses, in one order whether or not a helper (facility.warmup_helper) compiles
+    the lab's part meanwhile: the controllers' first, then (the helper joined, its part in the cache)
+    the lab's and the rest."""
+    from facility.kernels import warm_up, warm_up_lab
+    from facility.warmup_helper import join
+
+    laws = (scn.controller.type,) if scn.controller.type in ("jacobian_transpose", "feedback_linearization") else None
+    warm_up(facility_plant=False, flexible=scn.arm.joints == "flexible", laws=laws)
+    join(helper)
+    if scn.plant == "facility":
+        warm_up_lab()
+    warm_up_check_row()
     if _wrench_feedback(scn):  # the virtual base's wrench term (facility.base_integrator.wrench)
         from facility.base_integrator.wrench import wrench_impulse_into
 
@@ -176,8 +188,12 @@ def warm_up_for(scn, notify: Callable[[str], None] | None = None) -> bool:
     Args:
         scn: the validated Scenario.
         notify: called with COMPILE_MESSAGE before a cold compile starts (or once the
-            warm-up has taken _SLOW_S), at most once; None: silent (sweep workers).
+            warm-up has taken _SLOW_S), at most once; None: silent (sweep workers). Given (a
+            command's own warm-up), a cold compile also runs part of the kernels in a second
+            process on the other core (facility.warmup_helper); silent warm-ups never do.
     """
+    from facility.warmup_helper import parts_for, start as start_helper, stop as stop_helper
+
     dispatchers = _dispatchers(scn)
     said = threading.Event()
 
@@ -189,13 +205,17 @@ def warm_up_for(scn, notify: Callable[[str], None] | None = None) -> bool:
     cold = _cache_missing(dispatchers)
     if cold:
         say()
+    # a command's cold start (notify given; never a sweep worker's silent warm-up): part of the compile on the
+    # other core (facility.warmup_helper)
+    helper = start_helper(parts_for(scn)) if cold and notify is not None else None
     timer = threading.Timer(_SLOW_S, say) if notify is not None and not cold else None
     if timer is not None:
         timer.daemon = True
         timer.start()
     try:
-        _compile(scn)
+        _compile(scn, helper)
     finally:
+        stop_helper(helper)
         if timer is not None:
             timer.cancel()
     return cold
