@@ -118,7 +118,7 @@ def test_a_cold_cache_is_announced_before_the_compile_starts(monkeypatch):
     scn = load_scenario(SCENARIO_DIR / "paper_sim_jt.yaml")
     order = []
     monkeypatch.setattr(warmup, "_cache_missing", lambda dispatchers: True)
-    monkeypatch.setattr(warmup, "_compile", lambda scn: order.append("compile"))
+    monkeypatch.setattr(warmup, "_compile", lambda scn, helper=None: order.append("compile"))
     assert warmup.warm_up_for(scn, notify=order.append) is True
     assert order == [warmup.COMPILE_MESSAGE, "compile"]
     assert warmup.COMPILE_MESSAGE.startswith("compiling the 1 ms kernels, first run only")
@@ -129,9 +129,108 @@ def test_a_slow_warm_up_with_cache_files_is_announced_once(monkeypatch):
     said = []
     monkeypatch.setattr(warmup, "_cache_missing", lambda dispatchers: False)
     monkeypatch.setattr(warmup, "_SLOW_S", 0.05)
-    monkeypatch.setattr(warmup, "_compile", lambda scn: time.sleep(0.5))
+    monkeypatch.setattr(warmup, "_compile", lambda scn, helper=None: time.sleep(0.5))
     assert warmup.warm_up_for(scn, notify=said.append) is False
     assert said == [warmup.COMPILE_MESSAGE]
+
+
+_PROBE_HELPER = r"""
+import json, sys
+from pathlib import Path
+import facility.compiled.warmup as cw
+import facility.warmup_helper as H
+from facility.scenario import load_scenario
+from facility.warmup import warm_up_for
+
+cw._compile_in_background = lambda kind="reference", contact=False: None  # not the compiled cycle's 50 s here
+started = []
+real_start = H.start
+
+def start(parts):
+    proc = real_start(parts)
+    started.append([list(parts), proc is not None])
+    return proc
+
+H.start = start
+scn = load_scenario(Path(sys.argv[1]), {"duration_s": 0.001})
+said = []
+cold = warm_up_for(scn, notify=said.append)
+import controllers.kernels as ck
+import facility.kernels as fk
+from facility.friction import _friction_into
+from facility.kuka_ik import kernels as ikk
+from facility.safety.supervisor import check_row
+
+def stats(d):
+    return [sum(d.stats.cache_hits.values()), sum(d.stats.cache_misses.values())]
+
+lab = {d.__name__: stats(d) for d in (ikk.ik_solve_into, ikk.flange_target_into, fk.servo_into, fk.pose_chain_into,
+                                      fk.momentum_form_advance, fk.solve6, check_row, _friction_into)}
+print(json.dumps({"cold": cold, "said": len(said), "started": started, "lab": lab,
+                  "own": {d.__name__: stats(d) for d in (ck.reduce_free_floating, ck.jacobian_transpose_law)}}))
+"""
+
+
+def test_a_cold_command_warm_up_compiles_the_lab_in_the_helper_and_loads_it_from_the_cache(tmp_path):
+    """On an empty NUMBA_CACHE_DIR the command's warm-up (notify given) starts the helper on the lab's part;
+    this process then compiles none of that part (only cache hits: the helper's machine code, the same a warm
+    run loads) and compiles its own part (the controllers') itself."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_CACHE")}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
+    proc = subprocess.run([sys.executable, "-c", _PROBE_HELPER, str(SCENARIO_DIR / "paper_hil_jt.yaml")], cwd=REPO,
+                          env=env, capture_output=True, text=True, timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["cold"] is True and out["said"] == 1
+    assert out["started"] == [[["lab", "check_row", "friction"], True]]
+    for name, (hits, misses) in out["lab"].items():
+        assert misses == 0 and hits >= 1, (name, hits, misses)  # loaded, never compiled here
+    for name, (hits, misses) in out["own"].items():
+        assert misses >= 1 and hits == 0, (name, hits, misses)  # the cache was empty: compiled here
+
+
+def test_only_a_command_s_cold_facility_warm_up_starts_the_helper(monkeypatch):
+    import facility.warmup_helper as H
+
+    hil, sim = (load_scenario(SCENARIO_DIR / f"{n}.yaml") for n in ("paper_hil_jt", "paper_sim_jt"))
+    assert H.parts_for(hil) == ("lab", "check_row", "friction") and H.parts_for(sim) == ()
+    started = []
+    monkeypatch.setattr(H, "start", lambda parts: started.append(parts))
+    monkeypatch.setattr(warmup, "_compile", lambda scn, helper=None: None)
+    for missing in (True, False):
+        monkeypatch.setattr(warmup, "_cache_missing", lambda dispatchers, m=missing: m)
+        warmup.warm_up_for(hil)  # silent (a sweep worker's): never
+        warmup.warm_up_for(hil, notify=lambda msg: None)  # a command's: only when cold
+    assert started == [("lab", "check_row", "friction")]
+
+
+def test_a_failing_warm_up_stops_and_reaps_its_helper(monkeypatch):
+    import facility.warmup_helper as H
+
+    procs = []
+
+    def start(parts):
+        procs.append(subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"]))
+        return procs[-1]
+
+    def fail(scn, helper=None):
+        raise RuntimeError("the warm-up failed")
+
+    monkeypatch.setattr(H, "start", start)
+    monkeypatch.setattr(warmup, "_cache_missing", lambda dispatchers: True)
+    monkeypatch.setattr(warmup, "_compile", fail)
+    with pytest.raises(RuntimeError, match="the warm-up failed"):
+        warmup.warm_up_for(load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml"), notify=lambda msg: None)
+    assert len(procs) == 1 and procs[0].poll() is not None  # killed and reaped, not left running
+
+
+def test_the_helper_refuses_an_unknown_part():
+    import facility.warmup_helper as H
+
+    with pytest.raises(ValueError, match="unknown part 'nope'"):
+        H.main(["nope"])
 
 
 def test_a_warm_cache_is_silent_and_its_index_files_are_found():
