@@ -11,7 +11,11 @@ module's compile (or cache load).
 Usage::
 
     python benchmarks/bench_startup.py [--scenario scenarios/paper_hil_jt.yaml] [--repeat 2] [--breakdown]
-                                       [--trees DIR,DIR,...]
+                                       [--trees DIR,DIR,...] [--compiles]
+
+``--compiles`` runs one cold command in this process on an empty NUMBA_CACHE_DIR with a listener on numba's
+compile events and prints every (function, signature) compiled, its thread CPU time (nested compiles
+subtracted, and with them), how often it was compiled, and the totals by the kernel called first.
 
 "Cold" removes every numba cache file (*.nbi, *.nbc) under the cache directories the
 run uses (the source tree's __pycache__ folders, or NUMBA_CACHE_DIR if set) first.
@@ -72,6 +76,53 @@ print(f"imports {t1 - t0:.2f} s, load {t2 - t1:.2f} s, build (incl. kernels it c
 for k, v in times.items():
     print(f"  warm_up {k:<28} {v:6.2f} s")
 """
+
+
+_COMPILES = r"""
+import sys, time
+from collections import Counter, defaultdict
+from numba.core import event as ev
+
+stack, rows = [], []
+class Listener(ev.Listener):
+    def on_start(self, e):
+        stack.append([e.data["dispatcher"], str(e.data["args"]), time.thread_time(), 0.0])
+    def on_end(self, e):
+        d, args, t0, nested = stack.pop()
+        cpu = time.thread_time() - t0
+        if stack:
+            stack[-1][3] += cpu
+        rows.append((f"{d.py_func.__module__}.{d.py_func.__qualname__}", args, cpu - nested, cpu,
+                     stack[0][0].py_func.__qualname__ if stack else None))
+ev.register("numba:compile", Listener())
+from facility.cli import main
+c0 = time.process_time()
+rc = main(["run", sys.argv[1], "--viewer", "none", "--set", "duration_s=0.001", "--out", sys.argv[2]])
+n = Counter((r[0], r[1]) for r in rows)
+top = defaultdict(float)
+for name, _, own, _, first in rows:
+    top[first or name.rsplit(".", 1)[-1]] += own
+print(f"exit {rc}; {len(rows)} compile events, {len(n)} (function, signature), {sum(r[2] for r in rows):.2f} s CPU "
+      f"of the process's {time.process_time() - c0:.2f} s; compiled more than once: "
+      f"{[k[0] for k, v in n.items() if v > 1]}")
+print("by the kernel called first (its callees included):")
+for k, v in sorted(top.items(), key=lambda kv: -kv[1]):
+    print(f"  {v:7.2f} s  {k}")
+print("each compile (own CPU, with nested, kernel called first, function, signature):")
+for name, args, own, cpu, first in sorted(rows, key=lambda r: -r[2]):
+    print(f"  {own:6.2f} {cpu:6.2f}  {first or '-':<28} {name} {args[:100]}")
+"""
+
+
+def compiles(scenario: str) -> None:
+    """One cold command in a fresh interpreter on an empty NUMBA_CACHE_DIR, numba's compile events listed."""
+    with tempfile.TemporaryDirectory(prefix="numba_cache_") as cache:
+        env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_CACHE")}
+        env["NUMBA_CACHE_DIR"] = cache
+        out = subprocess.run([sys.executable, "-c", _COMPILES, scenario, str(Path(cache) / "run")], cwd=ROOT,
+                             env=env, capture_output=True, text=True)
+        print(out.stdout + (out.stderr[-2000:] if out.returncode else ""))
+        _reap()  # the background compile it started (its cache folder goes with the temporary one)
 
 
 def _cache_roots() -> list[Path]:
@@ -163,7 +214,12 @@ def main() -> None:
     p.add_argument("--breakdown", action="store_true", help="also time imports, load, build and each kernel module")
     p.add_argument("--trees", default=None, help="comma-separated source trees to compare, interleaved, each on "
                    "fresh NUMBA_CACHE_DIRs (the scenario path is relative to each tree)")
+    p.add_argument("--compiles", action="store_true", help="one cold run with numba's compile events listed")
     args = p.parse_args()
+    if args.compiles:
+        _become_subreaper()
+        compiles(args.scenario)
+        return
     if args.trees:
         compare_trees([Path(t).resolve() for t in args.trees.split(",")], args.scenario, args.repeat)
         return
