@@ -103,6 +103,32 @@ def test_a_stop_in_contact_on_the_compiled_facility_is_the_readable_one(update, 
     assert_same_but_cycle_us(a, b)
 
 
+def test_a_refusal_of_the_client_kuka_on_the_compiled_facility_is_the_readable_one(monkeypatch, tmp_path):
+    """The client KUKA's IK and speed check run compiled at its send cycles (client_command_into): with its
+    joint speed limits cut to 1/2000 (about 0.1-0.2 deg/s) the push's client motion needs more, and the
+    compiled cycle's stop (its SafetyStop, message, time and controlled stop) is the readable one."""
+    import dataclasses
+
+    import facility.client_robot.rig as client_rig
+    from facility.kuka_ik.kernels import pack_kuka
+    from facility.kuka_ik.rig import KukaRig
+
+    def slow_client_kuka(*args, **kwargs):
+        rig = KukaRig(*args, **kwargs)
+        rig.kin.limits = dataclasses.replace(rig.kin.limits, speed_radps=rig.kin.limits.speed_radps / 2000.0)
+        rig.ik.P = pack_kuka(rig.kin, rig.ik.settings)  # the compiled IK's copy of the limits
+        return rig
+
+    monkeypatch.setattr(client_rig, "KukaRig", slow_client_kuka)
+    s_r, a, s_c, b = _both("contact_push_hil", tmp_path, duration_s=_PUSH_S)
+    assert s_r["status"] == s_c["status"] == "safety_stop"
+    stop = s_c["safety_stop"]
+    assert stop["rule"] == "kuka_joint_velocity_command", stop  # (only the client KUKA's limits were cut)
+    assert s_r["safety_stop"] == stop and stop["controlled_stop_rows"] > 0
+    assert stop["t_s"] > 2.9  # the client moves when the probe pushes it
+    assert_same_but_cycle_us(a, b)
+
+
 @pytest.mark.parametrize("name, update, why", [
     ("hil_jt_tool_push", {}, "faults"),
     ("contact_push_hil", {"facility.passivity.integrator": True}, "passive integrator"),

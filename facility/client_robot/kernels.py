@@ -7,7 +7,7 @@ from numba import njit
 
 from facility.client.virtual_kernels import wrench_to_com_into
 
-__all__ = ["flange_wrench_to_com_into", "warm_up"]
+__all__ = ["flange_wrench_to_com_into", "se3_product_into", "flange_target_rot_into", "warm_up"]
 
 
 @njit(cache=True)
@@ -32,6 +32,39 @@ def flange_wrench_to_com_into(R_il, site_mat9, p_s_com, ft_comp, dt, R_is, r_i, 
     wrench_to_com_into(ft_comp, R_is, r_i, out)
     for i in range(3):
         impulse[i] += out[i] * dt
+
+
+@njit(cache=True)
+def se3_product_into(Ra, pa, Rb, pb, Rout, pout):
+    """(Rout, pout) = (Ra, pa) * (Rb, pb), the products summed in Pinocchio's (Eigen's) order, so the
+    result is pin.SE3's ``*`` bit for bit (tests/test_client_flange_target.py checks it against Pinocchio).
+
+    Eigen evaluates the fixed-size 3x3 products (R Rb, R pb) with SSE2 packets over rows 0 and 1,
+    summing a0 b0 + a1 b1 first, then + a2 b2; row 2 is a scalar reduction, a0 b0 + (a1 b1 + a2 b2)
+    (measured on the installed Pinocchio wheel; another build could differ, and that test would say so).
+    The outputs must not alias the inputs."""
+    for i in range(3):
+        for k in range(3):
+            if i < 2:
+                Rout[i, k] = (Ra[i, 0] * Rb[0, k] + Ra[i, 1] * Rb[1, k]) + Ra[i, 2] * Rb[2, k]
+            else:
+                Rout[i, k] = Ra[i, 0] * Rb[0, k] + (Ra[i, 1] * Rb[1, k] + Ra[i, 2] * Rb[2, k])
+        if i < 2:
+            pout[i] = pa[i] + ((Ra[i, 0] * pb[0] + Ra[i, 1] * pb[1]) + Ra[i, 2] * pb[2])
+        else:
+            pout[i] = pa[i] + (Ra[i, 0] * pb[0] + (Ra[i, 1] * pb[1] + Ra[i, 2] * pb[2]))
+
+
+@njit(cache=True)
+def flange_target_rot_into(A_R, A_p, pos, R, B_R, B_p, R_out, p_out):
+    """T_base_flange = (A T(pos, R)) B for a body pose given by its rotation matrix: the client KUKA's
+    flange target (ClientSide._flange_target_of: A = T_base2_lab T_lab_inertial, the body the virtual
+    client at (pos [m], R, inertial), B = T_client_flange), as Pinocchio's left-to-right SE3 products
+    (se3_product_into: bit for bit). The rotation-matrix variant of facility.kuka_ik.kernels.flange_target_into
+    (the servicer's, from a quaternion)."""
+    Rx, px = np.empty((3, 3)), np.empty(3)
+    se3_product_into(A_R, A_p, R, pos, Rx, px)
+    se3_product_into(Rx, px, B_R, B_p, R_out, p_out)
 
 
 def warm_up() -> None:

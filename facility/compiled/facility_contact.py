@@ -14,9 +14,10 @@ which run facility.compiled.facility_contact_kernels:
   ``base_contact_into`` (the state's joints, the two-body port's points, the virtual client's
   advance with the port's step, the open gripper's condition); readable on their cycle only:
   a port's first step or a port without the pair, the reaction impulse, ``Gripper.close``;
-* ``command`` after the servicer's IK: the client KUKA's IK at its period (KukaRig.solve_command),
-  ``client_command_into`` (the servicer's command-interface kernels on a second facility
-  workspace: ``load_kuka``), the readable energy rule (a SafetyStop there is the readable loop's);
+* ``command`` after the servicer's IK: ``client_command_into`` (at the KUKA period the client's
+  flange target and the compiled IK, then the servicer's command-interface kernels on a second
+  facility workspace: ``load_kuka``); a refusal is the readable KukaRig.raise_for's SafetyStop;
+  the readable energy rule (a SafetyStop there is the readable loop's);
 * ``record_tail``: ``contact_record_into`` (the F/T, client and port columns), the bumper's record;
 * ``before_step``: the bumper's wrench (readable).
 
@@ -38,10 +39,11 @@ from facility.client_robot.rig import CLIENT_FACILITY_CHANNELS
 from facility.compiled import facility_contact_kernels as CK
 from facility.compiled import facility_kernels as FK
 from facility.compiled import kernels as K
-from facility.compiled.cfunc import address_of
+from facility.compiled.cfunc import address_of, jitted_address
 from facility.compiled.kuka_workspace import load_kuka, sync_kuka
 from facility.compiled.layout import Workspace, facility_sizes
 from facility.errors import SafetyStop
+from facility.kuka_ik.kernels import rig_command_into
 from facility.tool.ft_sensor import FT_CHANNELS
 
 __all__ = ["ContactSide", "contact_why_not", "N_BASE_EXTRA"]
@@ -61,7 +63,8 @@ def contact_why_not(plant) -> str | None:
     c = plant.client
     if c is not None:  # what the contact kernels do in the readable objects' place
         kuka = c.kuka
-        parts += [(c, ("sense", "advance", "command", "record", "flange_target_of")), (c.virtual, ("step",)),
+        parts += [(c, ("sense", "advance", "command", "record", "flange_target_of", "_flange_target_of", "_target")),
+                  (c.virtual, ("step",)),
                   (c.ft, ("read", "record")), (kuka, ("command", "solve_command", "read", "_servo")),
                   (kuka.cmd, ("push", "current")), (kuka.ik, ("solve",)), (kuka.kin, ("check_velocity",)),
                   (kuka.kin.limits, ("check_velocity", "check_position"))]
@@ -202,13 +205,25 @@ class ContactSide:
         cw[o + CK.CL_CLOSED] = 1.0 if cl.gripper is not None and cl.gripper.closed else 0.0
         load_kuka(self.w2, self.fx2, kr)
         b = self.w2.block
-        for name, blk in (("q", FK.F_KQ), ("qd", FK.F_KQD), ("q_cmd", FK.F_KQC), ("flange_pos", FK.F_FLANGE),
-                          ("tau", FK.F_STAU), ("_integral", FK.F_SINT)):
+        for obj, name, blk in ((kr, "q", FK.F_KQ), (kr, "qd", FK.F_KQD), (kr, "q_cmd", FK.F_KQC),
+                               (kr, "flange_pos", FK.F_FLANGE), (kr, "tau", FK.F_STAU), (kr, "_integral", FK.F_SINT),
+                               (kr, "_q_warm", FK.F_IKWARM), (kr, "_q_prev_cmd", FK.F_IKPREV),
+                               (kr.ik, "_stats", FK.F_IKSTAT)):  # the IK's warm start, last command, stats
             view = b(blk)
-            view[:] = getattr(kr, name)
-            setattr(kr, name, view)
+            view[:] = getattr(obj, name)
+            setattr(obj, name, view)
+        # The client's flange target (ClientSide._flange_target_of) with its fixed ends, A = T_base2_lab
+        # T_lab_inertial (Pinocchio's product, as the readable chain's first), B = T_client_flange; the IK's P
+        # and speed-check interval (KukaRig.solve_command's), rig_command_into's machine code
+        A, B = kr.T_base_lab * cl.T_lab_inertial, cl.T_client_flange
+        b(FK.F_TAR)[:], b(FK.F_TAP)[:] = A.rotation.ravel(), A.translation
+        b(FK.F_TBR)[:], b(FK.F_TBP)[:] = B.rotation.ravel(), B.translation
+        b(FK.F_IKP)[:] = kr.ik.P
+        b(FK.F_IKDT)[0] = kr.cmd.period_cycles * kr.dt_s
+        cx[CK.CX_RIGCMD] = jitted_address(rig_command_into, (b(FK.F_IKP), np.empty((3, 3)), np.empty(3), b(FK.F_IKWARM),
+                                                             b(FK.F_IKPREV), float(b(FK.F_IKDT)[0]), b(FK.F_PEND),
+                                                             b(FK.F_IKSTAT)), returns="int64")
         self._pend2 = b(FK.F_PEND)
-        self._period2 = kr.cmd.period
         self._bias, self._ctrl = d.qfrc_bias, d.ctrl
         self._vx, self._vp = cl.virtual._x, cl.virtual._p
         g = cl.gripper
@@ -345,17 +360,18 @@ class ContactSide:
             self.cw[CK.CW_CL + CK.CL_CLOSED] = 1.0 if g.closed else 0.0
 
     def command(self, k: int) -> None:
-        """FacilityPlant.command after the servicer's KUKA: the client KUKA (its IK at the period in Python,
-        the rest compiled: client_command_into), the energy rule. A SafetyStop is the cycle's ``refused``
+        """FacilityPlant.command after the servicer's KUKA: the client KUKA (compiled: client_command_into,
+        its flange target and IK at the period included), the energy rule. A SafetyStop is the cycle's ``refused``
         (the servicer's servo still runs, as readable; the client's push and servo do not)."""
         p = self.plant
         try:
             cl = p.client
-            if cl is not None:
-                if k % self._period2 == 0:  # KukaRig.command's send cycle: the IK
-                    self._pend2[:] = cl.kuka.solve_command(cl._target())
-                    self.fx2[FK.X_PENDING] = 1
-                CK.client_command_into(self._ws2, self._ix2, self.fx2, k, self._bias, self._ctrl)
+            if cl is not None:  # at a send cycle the flange target and IK too (compiled)
+                code = CK.client_command_into(self._ws2, self._ix2, self.fx2, self.cx, self._vx, k, self._bias,
+                                              self._ctrl)
+                if code:  # the readable solve_command's SafetyStop (KukaRig.raise_for on the compiled IK's state)
+                    cl.kuka.raise_for(code, self._pend2.copy())
+                    raise AssertionError(f"compiled client KUKA IK code {code} without a SafetyStop")
             if p._port is not None and p._port.max_emulation_energy_J is not None and p._energy_rule_armed:
                 p._energy_rule(k)
         except SafetyStop as exc:

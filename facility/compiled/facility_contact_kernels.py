@@ -14,12 +14,13 @@ readable one bit for bit (tests/test_compiled_facility_contact.py):
   flange (KukaRig.read), the flange F/T sensor, the mockup's pose in inertial axes
   (pose_chain_into). The wrist sensor's ``in_contact`` is the Python glue's (a loop over
   MuJoCo's contacts, only when there are any).
-* ``client_command_into`` (KukaRig.command's push, current and servo for the client KUKA):
-  the SAME command-interface kernels the servicer's KUKA runs (facility_kernels._push,
-  _current) and the same servo kernel (facility.kernels.servo_into), on a second facility
-  workspace (``ws2``, ``ix2``, ``fx2``: facility.compiled.layout.Workspace with the
-  facility's blocks, the client KUKA's numbers at the servicer's block ids). The IK at the
-  KUKA period stays a Python call (KukaRig.solve_command: Pinocchio's kinematics).
+* ``client_command_into`` (KukaRig.command for the client KUKA): at the KUKA period its
+  flange target (facility.client_robot.kernels.flange_target_rot_into: ClientSide._target's
+  Pinocchio SE3 products bit for bit) and the compiled IK the servicer's KUKA runs
+  (facility.kuka_ik.kernels.rig_command_into), then the SAME command-interface kernels
+  (facility_kernels._push, _current) and servo kernel (facility.kernels.servo_into), on a
+  second facility workspace (``ws2``, ``ix2``, ``fx2``: facility.compiled.layout.Workspace
+  with the facility's blocks, the client KUKA's numbers at the servicer's block ids).
 * ``contact_record_into`` (FacilityPlant.record_extra's tail): the FT_CHANNELS,
   CLIENT_FACILITY_CHANNELS and PORT_CHANNELS columns.
 
@@ -34,13 +35,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from facility.compiled.cfunc import call_void
-from facility.compiled.facility_kernels import (F_COUT, F_CVEL, F_FLANGE, F_KQ, F_KQC, F_KQD, F_PEND,
-                                                F_SBIAS, F_SCAL, F_SINT, F_SKD, F_SKI, F_SKP, F_SLIM, F_STAU,
-                                                S_KDT, X_KACT, X_KQ, X_KV, X_PENDING, X_FSITE, _current, _push)
+from facility.compiled.cfunc import call_jitted_i64, call_void
+from facility.compiled.facility_kernels import (F_COUT, F_CVEL, F_FLANGE, F_IKDT, F_IKP, F_IKPREV, F_IKSTAT,
+                                                F_IKWARM, F_KQ, F_KQC, F_KQD, F_PEND, F_SBIAS, F_SCAL, F_SINT, F_SKD,
+                                                F_SKI, F_SKP, F_SLIM, F_STAU, F_TAP, F_TAR, F_TBP, F_TBR, S_KDT,
+                                                X_KACT, X_KQ, X_KV, X_PENDING, X_PERIOD, X_REFUSED, X_FSITE, _current,
+                                                _push)
 from facility.client.virtual_kernels import step_into
-from facility.client_robot.kernels import flange_wrench_to_com_into
-from facility.compiled.kernels import B_BPOS, B_BQUAT, B_Q, B_QD, _v
+from facility.client_robot.kernels import flange_target_rot_into, flange_wrench_to_com_into
+from facility.compiled.kernels import B_BPOS, B_BQUAT, B_Q, B_QD, _m, _v
+from facility.kuka_ik.kernels import P_SIZE
 from facility.passivity.pair import pair_port_step
 from facility.kernels import pose_chain_into, servo_into
 from facility.tool.ft_sensor import process_into
@@ -60,7 +64,10 @@ __all__ = ["contact_sense_into", "client_command_into", "contact_record_into", "
 # open (its condition is evaluated), CX_GBYTIME / CX_GBYDIST: its conditions, CX_GS1 / CX_GS2: its sites;
 # CX_OBJVEL: mj_objectVelocity's address
 FT_SLOTS = 6
-CX_SIZE = CX_FT + 2 * FT_SLOTS
+# After the sensors' slots: the machine code of facility.kuka_ik.kernels.rig_command_into (cfunc.jitted_address),
+# which client_command_into calls by address (numba does not compile the IK again into it)
+CX_RIGCMD = CX_FT + 2 * FT_SLOTS
+CX_SIZE = CX_RIGCMD + 1
 
 # One F/T sensor's block of cw (offsets in it): raw, compensated, truth, the sensor frame's acceleration
 # and velocity (mj_object*: [angular; linear], local axes), the load's COM, inertia (3x3), mass, a scratch
@@ -154,9 +161,28 @@ def contact_sense_into(ws2, ix2, fx2, cw, cx, qpos, qvel, sensordata, cfrc_ext, 
 
 
 @njit(cache=True)
-def client_command_into(ws2, ix2, fx2, k, qfrc_bias, ctrl):
-    """KukaRig.command of the client KUKA at cycle k after its IK (fx2[X_PENDING]: a command solved this
-    cycle, in F_PEND): the command interface's push and current, then the joint servo (KukaRig._servo)."""
+def client_command_into(ws2, ix2, fx2, cx, vx, k, qfrc_bias, ctrl):
+    """KukaRig.command of the client KUKA at cycle k: on a send cycle (k % period == 0) its flange target
+    from the virtual client's pose (``vx``: its state, facility.client.virtual_kernels' layout) through
+    ws2's fixed transforms F_TAR/F_TAP (T_base2_lab T_lab_inertial) and F_TBR/F_TBP (T_client_flange)
+    (flange_target_rot_into: ClientSide._target's SE3 products bit for bit), the compiled IK and speed check
+    (facility.kuka_ik.kernels.rig_command_into, KukaRig.solve_command's steps, called by its address
+    cx[CX_RIGCMD]) into the pending command; then the command
+    interface's push and current and the joint servo (KukaRig._servo).
+
+    Returns 0, or the IK's code (facility.kuka_ik.kernels) with fx2[X_REFUSED] set: the readable
+    solve_command raises there, before the push and the servo (the caller raises its SafetyStop)."""
+    if k % fx2[X_PERIOD] == 0:
+        R, p = np.empty((3, 3)), np.empty(3)
+        flange_target_rot_into(_m(ws2, ix2, F_TAR, 3, 3), _v(ws2, ix2, F_TAP, 3), vx[0:3], vx[16:25].reshape((3, 3)),
+                               _m(ws2, ix2, F_TBR, 3, 3), _v(ws2, ix2, F_TBP, 3), R, p)
+        code = call_jitted_i64(cx[CX_RIGCMD], (_v(ws2, ix2, F_IKP, P_SIZE), R, p, _v(ws2, ix2, F_IKWARM, 6),
+                                               _v(ws2, ix2, F_IKPREV, 6), _v(ws2, ix2, F_IKDT, 1)[0],
+                                               _v(ws2, ix2, F_PEND, 6), _v(ws2, ix2, F_IKSTAT, 4)))
+        if code != 0:
+            fx2[X_REFUSED] = 1
+            return code
+        fx2[X_PENDING] = 1
     if fx2[X_PENDING]:
         _push(ws2, ix2, fx2, k, _v(ws2, ix2, F_PEND, 6))
         fx2[X_PENDING] = 0
@@ -172,6 +198,7 @@ def client_command_into(ws2, ix2, fx2, k, qfrc_bias, ctrl):
                _v(ws2, ix2, F_SLIM, 6), ktau)
     for i in range(6):
         ctrl[fx2[oa + i]] = ktau[i]
+    return 0
 
 
 @njit(cache=True)

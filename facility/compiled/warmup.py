@@ -297,7 +297,7 @@ def warm_up_facility_contact() -> None:
 
     f1, i1, f2, ty = np.zeros(3), np.zeros(3, dtype=np.int64), np.zeros((3, 3)), numba.typeof
     FCK.contact_sense_into.compile((ty(f1), ty(i1), ty(i1), ty(f1), ty(i1)) + (ty(f1),) * 3 + (ty(f2),) * 6)
-    FCK.client_command_into.compile((ty(f1), ty(i1), ty(i1), ty(0), ty(f1), ty(f1)))
+    FCK.client_command_into.compile((ty(f1), ty(i1), ty(i1), ty(i1), ty(f1), ty(0), ty(f1), ty(f1)))
     FCK.contact_record_into.compile((ty(f1), ty(i1), ty(f1), ty(i1), ty(f1), ty(0), ty(0), ty(0), ty(f1), ty(f1),
                                      ty(f1)))
     geom = np.zeros((2, 80), dtype=np.int32)[:, :2]  # the bindings' contact geom pairs: strided, C for one row
