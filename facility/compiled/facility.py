@@ -313,9 +313,8 @@ class FacilityCycle:
                 g = no_gravity
             if marks is not None:
                 marks[0] = perf()
-            if contact is not None:  # the readable base_state (its own centroidal map), then (q, v)
-                c_base(t_s)
-                base(ws, ix, fx, A_unused, com0, False)
+            if contact is not None:  # the contact side's base_state (its own Pinocchio calls), then (q, v)
+                c_base(t_s, k)
             else:
                 if k == 0:
                     cyc._sample0()

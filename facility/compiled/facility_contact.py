@@ -94,6 +94,7 @@ class ContactSide:
         self._ws, self._ix, self._fx = cycle.w.ws, cycle.w.ix, cycle.fx
         self._com0 = plant.integrator.data.com[0]  # a view Pinocchio's computeCentroidalMap rewrites in place
         self._zeros6 = np.zeros(6)
+        self._A_unused = np.zeros((6, plant.integrator.model.nv))  # base_into's map when it only loads (q, v)
         c = cycle.fx_c0 + N_BASE_EXTRA
         self._cols = {"ft": -1, "client": -1, "bumper": -1, "port": -1}  # record_extra's tail: where each starts
         for kind, size in (("ft", len(FT_CHANNELS) if plant.ft is not None else 0),
@@ -107,7 +108,6 @@ class ContactSide:
         # KUKA's second facility workspace (its numbers at the servicer's block ids: the same kernels run it)
         self.cw = np.zeros(CK.CW_SIZE)
         self.cx = np.zeros(CK.CX_SIZE, dtype=np.int64)
-        self._cx_joints = np.zeros(CK.CX_SIZE, dtype=np.int64)  # CX_CLIENT 0: base_contact_into copies the joints only
         kr = None if plant.client is None else plant.client.kuka
         cap = 1 if kr is None else kr.cmd._cap
         self.w2 = Workspace(7, 1, np.zeros((0, 4), dtype=np.int64), facility_sizes(cap))
@@ -177,10 +177,22 @@ class ContactSide:
         integ = p.integrator
         for obj, name, off, size in ((integ.state, "q_rad", CK.CP_SQ, 7), (integ.state, "qd_radps", CK.CP_SQD, 7),
                                      (integ, "_q_prev", CK.CP_QPREV, 7), (integ, "_qd_prev", CK.CP_QDPREV, 7),
-                                     (integ, "_tool_b", CK.CP_TOOLB, 3)):
+                                     (integ, "_tool_b", CK.CP_TOOLB, 3), (integ, "_lever_b", CK.CP_LEVER, 3),
+                                     (integ, "_J", CK.CP_IJ, 6), (integ, "_Fb", CK.CP_FB, 6)):
             _rebind(obj, name, cw[o + off:o + off + size])
+        # base_contact_into's integrator step: base_wrench_into by address, with the wrist's wrench or zeros
+        self._won = p._wrench_i is not None
+        cx[CK.CX_WON] = int(self._won)
+        self._tool_fid = integ._tool_fid
+        self._tool_zero = np.zeros(3)
+        w = cw[CK.CW_FT0 + CK.FT_OUTA:CK.CW_FT0 + CK.FT_OUTA + 6]
+        cx[CK.CX_BWRENCH] = jitted_address(FK.base_wrench_into, (
+            self._ws, self._ix, self._fx, np.zeros((6, integ.model.nv)), self._com0, w, w[:3], w[:3], w, w, True))
+        integ._wrench_step = self._won
+        p._state = integ.state
+        self._pc_react = p._pc_react
         cl = p.client
-        self._fast_advance = False
+        self._fast_advance = not p._pc_react  # no client: the joints only (base_contact_into), compiled
         if cl is None:
             self._vx = self._vp = self._energy = self._alpha = self._zeros6
             return
@@ -297,62 +309,68 @@ class ContactSide:
         """Before a controlled stop and at the run's end: what only the compiled side holds back into the
         readable objects (the client KUKA's command interface, the wrist's in_contact)."""
         p = self.plant
+        integ, k = p.integrator, self.cycle._k
+        if k > 0:  # one base_state a cycle (the readable step counts theirs)
+            integ._k = k
+            integ._has_momentum = self._sc[FK.S_HASH] != 0.0
+            if p.client is not None:
+                p.client._k = k
         if p.ft is not None:
             p.ft.in_contact = float(self.cw[CK.FT_INC])
         if p.client is not None:
             sync_kuka(self.w2, self.fx2, p.client.kuka, self.cycle._k)
 
-    def base_state(self, t_s: float) -> None:
-        """FacilityPlant.base_state on the compiled sensing, its integrator step compiled after
-        sample 0 (the state is the workspace's: ``bind``)."""
+    def base_state(self, t_s: float, k: int) -> None:
+        """FacilityPlant.base_state on the compiled sensing, then Pinocchio's (q, v) of the state
+        (facility_kernels.base_into): sample 0 is the readable one; later samples Pinocchio's centroidal map
+        and (with wrench feedback) the tool frame's placement, then base_contact_into (the integrator's step
+        and tool lever, the joints, the client's compiled advance), readable on their cycles only: the
+        port's first step or a port without the pair, the reaction impulse, Gripper.close. The integrator's
+        and the client's step counts are the cycle's (set here before a readable call, and in ``sync``)."""
         p = self.plant
         integ = p.integrator
-        if integ._k == 0:
+        if k == 0:
             p.base_state(self._meas, t_s)
             self._sc[FK.S_HASH] = float(integ._has_momentum)
+            FK.base_into(self._ws, self._ix, self._fx, self._A_unused, self._com0, False)
             return
-        # VirtualBaseIntegrator.step, k > 0, momentum form
-        q, qd = self._meas.q_rad, self._meas.qd_radps
+        # VirtualBaseIntegrator.step, k > 0, momentum form: Pinocchio's two calls, then compiled
         A = pin.computeCentroidalMap(integ.model, integ.data, integ._q_pin)  # _q_pin[7:] = q: the sensing's
-        w = p._wrench_i
-        on = w is not None
-        integ._wrench_step = on
-        FK.base_wrench_into(self._ws, self._ix, self._fx, A, self._com0, w if on else self._zeros6,
-                            integ._lever_b, integ._tool_b, integ._J, integ._Fb, on)
-        integ._has_momentum = self._sc[FK.S_HASH] != 0.0
-        if on:
-            integ._tool_lever(q)
-        integ._k += 1
-        p._state = integ.state
+        tool = pin.updateFramePlacement(integ.model, integ.data, self._tool_fid).translation if self._won \
+            else self._tool_zero  # VirtualBaseIntegrator._tool_lever's Pinocchio call (the rest compiled)
         cl = p.client
         port = p._port
-        if cl is None or not self._fast_advance or cl._k == 0 or (p._pc_react and port._first):
-            # the state's joints (base_contact_into's head), then the rest of FacilityPlant.base_state readable
-            CK.base_contact_into(self._ws, self._ix, self.cw, self._cx_joints, self._vx, self._vp, self._site_xpos,
-                                 self._site_xmat, self._time)
+        fast = self._fast_advance and not (self._pc_react and port._first)
+        flags = CK.base_contact_into(self._ws, self._ix, self._fx, self.cw, self.cx, A, self._com0, tool, self._vx,
+                                     self._vp, self._site_xpos, self._site_xmat, self._time, fast)
+        if flags & 4:  # the rest of FacilityPlant.base_state readable
+            integ._k = k + 1
             if p._pc_react:
                 p._pair_points()
             if cl is not None:
+                cl._k = k
                 cl.advance(p.model, p.data)
                 self._closed_slot(cl)
                 if cl.gripper is not None and cl.gripper.closed:
                     self.cx[CK.CX_GRIP] = 0
             if p._pc_react:
+                integ._has_momentum = self._sc[FK.S_HASH] != 0.0
                 j = port.reaction_impulse(integ._com_i)
                 if j is not None:
                     integ.apply_impulse(j)
                     self._sc[FK.S_HASH] = float(integ._has_momentum)
-            return
-        flags = CK.base_contact_into(self._ws, self._ix, self.cw, self.cx, self._vx, self._vp, self._site_xpos,
-                                     self._site_xmat, self._time)
-        cl._k += 1
-        if flags & 2:  # the gripper closes: the readable Gripper.close freezes the weld (once)
-            cl.gripper.close(p.model, p.data, p.data.time)
-            self.cx[CK.CX_GRIP] = 0
-            self._closed_slot(cl)
-        if flags & 1:  # the servicer's half of the port controller's force pair (FacilityPlant.base_state)
-            integ.apply_impulse(port.reaction_impulse(integ._com_i))
-            self._sc[FK.S_HASH] = float(integ._has_momentum)
+        else:
+            if flags & 2:  # the gripper closes: the readable Gripper.close freezes the weld (once)
+                cl.gripper.close(p.model, p.data, p.data.time)
+                self.cx[CK.CX_GRIP] = 0
+                self._closed_slot(cl)
+            if flags & 1:  # the servicer's half of the port controller's force pair (FacilityPlant.base_state)
+                integ._k = k + 1
+                integ._has_momentum = self._sc[FK.S_HASH] != 0.0
+                integ.apply_impulse(port.reaction_impulse(integ._com_i))
+                self._sc[FK.S_HASH] = float(integ._has_momentum)
+        if flags:  # after the events (an impulse moves the base's twist): Pinocchio's (q, v) of the state
+            FK.base_into(self._ws, self._ix, self._fx, self._A_unused, self._com0, False)
 
     def _closed_slot(self, cl) -> None:
         g = cl.gripper

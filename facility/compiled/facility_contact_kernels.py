@@ -35,7 +35,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from facility.compiled.cfunc import call_jitted_i64, call_void
+from facility.compiled.cfunc import call_jitted, call_jitted_i64, call_void
 from facility.compiled.facility_kernels import (F_COUT, F_CVEL, F_FLANGE, F_IKDT, F_IKP, F_IKPREV, F_IKSTAT,
                                                 F_IKWARM, F_KQ, F_KQC, F_KQD, F_PEND, F_SBIAS, F_SCAL, F_SINT, F_SKD,
                                                 F_SKI, F_SKP, F_SLIM, F_STAU, F_TAP, F_TAR, F_TBP, F_TBR, S_KDT,
@@ -43,7 +43,9 @@ from facility.compiled.facility_kernels import (F_COUT, F_CVEL, F_FLANGE, F_IKDT
                                                 _push)
 from facility.client.virtual_kernels import step_into
 from facility.client_robot.kernels import flange_target_rot_into, flange_wrench_to_com_into
-from facility.compiled.kernels import B_BPOS, B_BQUAT, B_Q, B_QD, _m, _v
+from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B_Q, B_QD, B_QPIN, B_VPIN, _m, _v
+from facility.compiled.facility_kernels import F_COMB
+from controllers.kernels import load_servicer_state
 from facility.kuka_ik.kernels import P_SIZE
 from facility.passivity.pair import pair_port_step
 from facility.kernels import pose_chain_into, servo_into
@@ -67,7 +69,10 @@ FT_SLOTS = 6
 # After the sensors' slots: the machine code of facility.kuka_ik.kernels.rig_command_into (cfunc.jitted_address),
 # which client_command_into calls by address (numba does not compile the IK again into it)
 CX_RIGCMD = CX_FT + 2 * FT_SLOTS
-CX_SIZE = CX_RIGCMD + 1
+# facility_kernels.base_wrench_into's machine code (called by address from base_contact_into), the wrist's
+# compensated wrench drives the base (wrench feedback: 1), the integrator's tool frame in Pinocchio (unused here)
+CX_BWRENCH, CX_WON = CX_RIGCMD + 1, CX_RIGCMD + 2
+CX_SIZE = CX_RIGCMD + 3
 
 # One F/T sensor's block of cw (offsets in it): raw, compensated, truth, the sensor frame's acceleration
 # and velocity (mj_object*: [angular; linear], local axes), the load's COM, inertia (3x3), mass, a scratch
@@ -94,7 +99,10 @@ CP_TOOLB = 116  # the integrator's tool point in the base frame (VirtualBaseInte
 # the gripper (facility.client.capture.Gripper): close_at_t_s, max_distance_m, max_speed_mps, after_t_s,
 # the two sites' velocities (mj_objectVelocity, world axes)
 CP_GPAR, CP_GV1, CP_GV2 = 119, 123, 129
-CP_SIZE = 135
+# the integrator's wrench-step arrays (VirtualBaseIntegrator._lever_b (3,), _J (6,), _Fb (6,)), zeros for no
+# wrench (6,)
+CP_LEVER, CP_IJ, CP_FB, CP_Z6 = 135, 138, 144, 150
+CP_SIZE = 156
 # CP_SCAL: the port's h [s], alpha_max [N s/m], v_floor [m/s], f_floor [N]; the virtual client's mass [kg],
 # the client side's dt [s] (ClientSide.dt_s), the virtual client's step [s] (VirtualClient.dt_s)
 SC_H, SC_AMAX, SC_VFLOOR, SC_FFLOOR, SC_MASS, SC_DT, SC_VDT = range(7)
@@ -242,18 +250,52 @@ def contact_record_into(ws2, ix2, cw, cx, row, c_ft, c_client, c_port, vx, energ
 
 
 @njit(cache=True)
-def base_contact_into(ws, ix, cw, cx, vx, vp, site_xpos, site_xmat, time_v):
-    """FacilityPlant.base_state after the integrator's compiled step and its tool lever (k > 0, the
-    readable ``_tool_lever`` already ran): the rest of VirtualBaseIntegrator.step (the state's joints),
-    with a client the two-body port's points (FacilityPlant._pair_points) and ClientSide.advance without
-    its gripper: the flange wrench at the client COM (flange_wrench_to_com_into), the port's step
+def base_contact_into(ws, ix, fx, cw, cx, A, com0, tool_p, vx, vp, site_xpos, site_xmat, time_v, fast):
+    """FacilityPlant.base_state at a sample k > 0 after Pinocchio's two calls (``A``: the centroidal map
+    at this sample's joints, ``com0`` its COM in the base frame; ``tool_p``: the integrator's tool frame's
+    updateFramePlacement translation, base frame, with wrench feedback): the integrator's compiled step
+    (facility_kernels.base_wrench_into, called by its address cx[CX_BWRENCH], the wrist's compensated
+    wrench or zeros), its tool lever (VirtualBaseIntegrator._tool_lever: tool_b = tool_p, lever_b = tool_b -
+    com_b), the rest of VirtualBaseIntegrator.step (the state's joints); then, when ``fast`` and with a
+    client, the two-body port's points (FacilityPlant._pair_points) and ClientSide.advance without its
+    gripper: the flange wrench at the client COM (flange_wrench_to_com_into), the port's step
     (pair_port_step), the virtual client's step (step_into; ``vx``, ``vp``: its state and parameters).
-
     Then the open gripper's condition (Gripper.update without its ``close``; ``time_v``: mjData.time).
+    Last, when nothing readable follows (no flag), Pinocchio's (q, v) of the state (facility_kernels.base_into
+    without its advance: load_servicer_state).
 
     Returns a sum of flags: 1 when the port's controller force is not zero (the servicer's half of the
     pair is then the readable ``reaction_impulse`` + ``apply_impulse``), 2 when the gripper is due to
-    close (the readable ``Gripper.close`` then freezes the weld)."""
+    close (the readable ``Gripper.close`` then freezes the weld), 4 when not ``fast`` (the caller runs the
+    rest of base_state readable); with a flag the caller loads the state (base_into) after its events."""
+    o = CW_CP
+    won = cx[CX_WON] != 0
+    wrench = cw[CW_FT0 + FT_OUTA:CW_FT0 + FT_OUTA + 6] if won else cw[o + CP_Z6:o + CP_Z6 + 6]
+    lever_b, tool_b = cw[o + CP_LEVER:o + CP_LEVER + 3], cw[o + CP_TOOLB:o + CP_TOOLB + 3]
+    call_jitted(cx[CX_BWRENCH], (ws, ix, fx, A, com0, wrench, lever_b, tool_b, cw[o + CP_IJ:o + CP_IJ + 6],
+                                 cw[o + CP_FB:o + CP_FB + 6], won))
+    if won:  # VirtualBaseIntegrator._tool_lever (momentum form: this sample's COM, com_b)
+        com_b = _v(ws, ix, F_COMB, 3)
+        for i in range(3):
+            tool_b[i] = tool_p[i]
+        for i in range(3):
+            lever_b[i] = tool_b[i] - com_b[i]
+    flags = 0 if fast else 4
+    if fast:
+        flags = _contact_advance(ws, ix, cw, cx, vx, vp, site_xpos, site_xmat, time_v)
+    else:
+        _joints(ws, ix, cw)
+    if flags == 0:
+        n = 7
+        load_servicer_state(_v(ws, ix, B_BPOS, 3), _v(ws, ix, B_BQUAT, 4), _v(ws, ix, B_BLIN, 3),
+                            _v(ws, ix, B_BANG, 3), _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n), _v(ws, ix, B_QPIN, 7 + n),
+                            _v(ws, ix, B_VPIN, 6 + n), _m(ws, ix, B_BROT, 3, 3))
+    return flags
+
+
+@njit(cache=True)
+def _joints(ws, ix, cw):
+    """The rest of VirtualBaseIntegrator.step: the state's joints and the previous sample's (q, qd)."""
     n = 7
     o = CW_CP
     q, qd = _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n)
@@ -262,6 +304,13 @@ def base_contact_into(ws, ix, cw, cx, vx, vp, site_xpos, site_xmat, time_v):
         cw[o + CP_SQD + i] = qd[i]
         cw[o + CP_QPREV + i] = q[i]
         cw[o + CP_QDPREV + i] = qd[i]
+
+
+@njit(cache=True)
+def _contact_advance(ws, ix, cw, cx, vx, vp, site_xpos, site_xmat, time_v):
+    """base_contact_into's joints, port points, ClientSide.advance and gripper condition (its flags 1, 2)."""
+    _joints(ws, ix, cw)
+    o = CW_CP
     if not cx[CX_CLIENT]:
         return 0
     pair = cx[CX_PORT] != 0

@@ -303,7 +303,8 @@ def warm_up_facility_contact() -> None:
     geom = np.zeros((2, 80), dtype=np.int32)[:, :2]  # the bindings' contact geom pairs: strided, C for one row
     for g in (geom, geom[:1]):
         FCK.probe_in_contact(g, -1)
-    FCK.base_contact_into.compile((ty(f1), ty(i1), ty(f1), ty(i1), ty(f1), ty(f1), ty(f2), ty(f2), ty(f1)))
+    FCK.base_contact_into.compile((ty(f1), ty(i1), ty(i1), ty(f1), ty(i1), ty(f2)) + (ty(f1),) * 4
+                                  + (ty(f2), ty(f2), ty(f1), ty(True)))
 
 
 def warm_up_contact() -> None:
