@@ -298,8 +298,7 @@ class FacilityCycle:
         cyc = self
         contact = self.side
         if contact is not None:
-            c_base, c_command, c_record = contact.base_state, contact.command, contact.record_tail
-            c_before, c_sense, c_step = contact.before_step, contact.sense_tail, FK.lab_step_into
+            c_base, c_command_record, c_step_sense = contact.base_state, contact.command_record, contact.step_sense
         A_unused = np.zeros((6, nv))  # base_into's map when it only loads Pinocchio's (q, v)
 
         def step(t_s, row):
@@ -339,17 +338,13 @@ class FacilityCycle:
                 ik_code = kuka_ik(ws, ix, fx)
                 if ik_code:  # the KUKA cannot follow: recorded, then a controlled stop
                     cyc.refused = cyc._ik_refusal(ik_code)
-            if contact is not None:
-                if not fx[FK.X_REFUSED]:  # the readable command stops at the servicer's refusal
-                    c_command(k)
-                c_record(row)
+            if contact is not None:  # the client KUKA (not after the servicer's refusal), the contact columns
+                c_command_record(k, row)
             if marks is not None:
                 marks[4] = perf()
             code = finish(ws, ix, fx, g, row, warn, warn_mask, t_s, k)
             if contact is not None and code < 0 and cyc.refused is None:
-                c_before()
-                c_step(ws, ix, fx, qpos, qvel, ctrl, bias, passive, qM, applied, xpos, xmat, site_xpos)
-                c_sense()
+                c_step_sense()  # the bumper's wrench, the lab's step, the sensing (facility_contact)
             cyc._k = k + 1
             return code
 

@@ -116,10 +116,14 @@ class ContactSide:
     def sense_tail(self) -> None:
         """FacilityPlant.sense after the LWR, KUKA and pose chain (the compiled pass's): the F/T sensors and
         the client KUKA compiled (contact_sense_into), the wrist's in_contact and the bumper's sample here."""
-        p = self.plant
-        d = self._d
         CK.contact_sense_into(self._ws2, self._ix2, self.fx2, self.cw, self.cx, self._qpos, self._qvel, self._sd,
                               self._cfrc, self._subtree, self._site_xpos, self._site_xmat, self._xpos, self._xmat)
+        self._sense_events()
+
+    def _sense_events(self) -> None:
+        """The sensing's readable tail: the wrist's in_contact (only when MuJoCo has contacts), the bumper's sample."""
+        p = self.plant
+        d = self._d
         ft = p.ft
         if ft is not None:  # FTSensor.read's test of the contacts, only when MuJoCo has any
             self.cw[CK.FT_INC] = CK.probe_in_contact(d.contact.geom, self._probe) if d.ncon and self._probe >= 0 else 0.0
@@ -184,6 +188,12 @@ class ContactSide:
         self._won = p._wrench_i is not None
         cx[CK.CX_WON] = int(self._won)
         self._tool_fid = integ._tool_fid
+        cx[CK.CX_CFT], cx[CK.CX_CCL], cx[CK.CX_CPORT] = self._cols["ft"], self._cols["client"], self._cols["port"]
+        cx[CK.CX_LABSTEP] = jitted_address(FK.lab_step_into, (self._ws, self._ix, self._fx, d.qpos, d.qvel, d.ctrl,
+                                                              d.qfrc_bias, d.qfrc_passive, d.M, d.qfrc_applied, d.xpos,
+                                                              d.xmat, d.site_xpos))
+        self._bumper = p.bumper
+        self._energy_rule = p._port is not None and p._port.max_emulation_energy_J is not None
         self._tool_zero = np.zeros(3)
         w = cw[CK.CW_FT0 + CK.FT_OUTA:CK.CW_FT0 + CK.FT_OUTA + 6]
         cx[CK.CX_BWRENCH] = jitted_address(FK.base_wrench_into, (
@@ -394,6 +404,35 @@ class ContactSide:
                 p._energy_rule(k)
         except SafetyStop as exc:
             self.cycle.refused = exc
+
+    def command_record(self, k: int, row) -> None:
+        """``command`` and ``record_tail`` in one compiled call (contact_command_record_into: the client KUKA
+        unless the servicer's refused, then the contact columns); the refusal's SafetyStop, the readable energy
+        rule and the bumper's record here."""
+        code = CK.contact_command_record_into(self._ws2, self._ix2, self.fx2, self._fx, self.cw, self.cx, self._vx,
+                                              k, row)
+        p = self.plant
+        try:
+            if code:  # the readable solve_command's SafetyStop (KukaRig.raise_for on the compiled IK's state)
+                p.client.kuka.raise_for(code, self._pend2.copy())
+                raise AssertionError(f"compiled client KUKA IK code {code} without a SafetyStop")
+            if self._energy_rule and p._energy_rule_armed and not self._fx[FK.X_REFUSED]:
+                p._energy_rule(k)
+        except SafetyStop as exc:
+            self.cycle.refused = exc
+        if self._bumper is not None:
+            a = self._cols["bumper"]
+            self._bumper.record(row[a:a + 7], p._R_il, p._p_il)
+
+    def step_sense(self) -> None:
+        """``before_step``, the lab's step and ``sense_tail`` in one compiled call (contact_step_sense_into)
+        between the bumper's readable apply and its sample."""
+        b = self._bumper
+        if b is not None:
+            b.apply(self._d)
+        CK.contact_step_sense_into(self._ws, self._ix, self._fx, self._ws2, self._ix2, self.fx2, self.cw, self.cx,
+                                   self._sd, self._cfrc, self._subtree, self._site_xmat)
+        self._sense_events()
 
     def record_tail(self, row) -> None:
         """FacilityPlant.record_extra after its first 35 columns (contact_record_into; the bumper's here)."""

@@ -35,7 +35,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from facility.compiled.cfunc import call_jitted, call_jitted_i64, call_void
+from numba import carray
+
+from facility.compiled.cfunc import call_jitted, call_jitted_i64, call_void, f64_ptr
 from facility.compiled.facility_kernels import (F_COUT, F_CVEL, F_FLANGE, F_IKDT, F_IKP, F_IKPREV, F_IKSTAT,
                                                 F_IKWARM, F_KQ, F_KQC, F_KQD, F_PEND, F_SBIAS, F_SCAL, F_SINT, F_SKD,
                                                 F_SKI, F_SKP, F_SLIM, F_STAU, F_TAP, F_TAR, F_TBP, F_TBR, S_KDT,
@@ -44,14 +46,16 @@ from facility.compiled.facility_kernels import (F_COUT, F_CVEL, F_FLANGE, F_IKDT
 from facility.client.virtual_kernels import step_into
 from facility.client_robot.kernels import flange_target_rot_into, flange_wrench_to_com_into
 from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B_Q, B_QD, B_QPIN, B_VPIN, _m, _v
-from facility.compiled.facility_kernels import F_COMB
+from facility.compiled.facility_kernels import (F_COMB, X_AAPP, X_ABIAS, X_ACTRL, X_APASS, X_AQM, X_AQPOS, X_AQVEL,
+                                                X_ASITE, X_AXMAT, X_AXPOS, X_NBODY, X_NM, X_NQ, X_NSITE, X_NU, X_NV)
 from controllers.kernels import load_servicer_state
 from facility.kuka_ik.kernels import P_SIZE
 from facility.passivity.pair import pair_port_step
 from facility.kernels import pose_chain_into, servo_into
 from facility.tool.ft_sensor import process_into
 
-__all__ = ["contact_sense_into", "client_command_into", "contact_record_into", "base_contact_into", "probe_in_contact", "CX_SIZE", "CW_SIZE",
+__all__ = ["contact_sense_into", "client_command_into", "contact_record_into", "base_contact_into", "probe_in_contact",
+           "contact_command_record_into", "contact_step_sense_into", "CX_SIZE", "CW_SIZE",
            "FT_SIZE", "CL_SIZE"]
 
 # cx slots: flags, MuJoCo's addresses, the client KUKA's flange frame, then per F/T sensor s (0 the wrist,
@@ -72,7 +76,9 @@ CX_RIGCMD = CX_FT + 2 * FT_SLOTS
 # facility_kernels.base_wrench_into's machine code (called by address from base_contact_into), the wrist's
 # compensated wrench drives the base (wrench feedback: 1), the integrator's tool frame in Pinocchio (unused here)
 CX_BWRENCH, CX_WON = CX_RIGCMD + 1, CX_RIGCMD + 2
-CX_SIZE = CX_RIGCMD + 3
+# contact_record_into's first columns (FT, client, port; -1: none), facility_kernels.lab_step_into's machine code
+CX_CFT, CX_CCL, CX_CPORT, CX_LABSTEP = CX_RIGCMD + 3, CX_RIGCMD + 4, CX_RIGCMD + 5, CX_RIGCMD + 6
+CX_SIZE = CX_RIGCMD + 7
 
 # One F/T sensor's block of cw (offsets in it): raw, compensated, truth, the sensor frame's acceleration
 # and velocity (mj_object*: [angular; linear], local axes), the load's COM, inertia (3x3), mass, a scratch
@@ -207,6 +213,40 @@ def client_command_into(ws2, ix2, fx2, cx, vx, k, qfrc_bias, ctrl):
     for i in range(6):
         ctrl[fx2[oa + i]] = ktau[i]
     return 0
+
+
+@njit(cache=True)
+def contact_command_record_into(ws2, ix2, fx2, fx, cw, cx, vx, k, row):
+    """FacilityPlant.command's client part and record_extra's contact columns in one call: with a client and
+    unless the servicer's KUKA refused this cycle (fx[X_REFUSED]: the readable command raised before it),
+    client_command_into on the lab's qfrc_bias and ctrl (viewed from fx's addresses); then
+    contact_record_into at the columns cx[CX_CFT], cx[CX_CCL], cx[CX_CPORT], the port's energy and damping
+    from cw. Returns client_command_into's code (0, or the client IK's refusal)."""
+    code = 0
+    if cx[CX_CLIENT] and not fx[X_REFUSED]:
+        code = client_command_into(ws2, ix2, fx2, cx, vx, k, carray(f64_ptr(fx[X_ABIAS]), fx[X_NV]),
+                                   carray(f64_ptr(fx[X_ACTRL]), fx[X_NU]))
+    o = CW_CP
+    contact_record_into(ws2, ix2, cw, cx, row, cx[CX_CFT], cx[CX_CCL], cx[CX_CPORT], vx, cw[o + CP_E:o + CP_E + 3],
+                        cw[o + CP_ALPHA:o + CP_ALPHA + 3])
+    return code
+
+
+@njit(cache=True)
+def contact_step_sense_into(ws, ix, fx, ws2, ix2, fx2, cw, cx, sensordata, cfrc_ext, subtree_com, site_xmat):
+    """FacilityPlant.step after the bumper's wrench and the next cycle's sensing: facility_kernels.lab_step_into
+    (the friction, mj_step, the servicer's sensing; by its address cx[CX_LABSTEP], on MjData's buffers viewed
+    from fx's addresses), then contact_sense_into (the F/T sensors, the client KUKA, the mockup's pose)."""
+    nv, nb, ns = fx[X_NV], fx[X_NBODY], fx[X_NSITE]
+    qpos, qvel = carray(f64_ptr(fx[X_AQPOS]), fx[X_NQ]), carray(f64_ptr(fx[X_AQVEL]), nv)
+    xpos, xmat = carray(f64_ptr(fx[X_AXPOS]), (nb, 3)), carray(f64_ptr(fx[X_AXMAT]), (nb, 9))
+    site_xpos = carray(f64_ptr(fx[X_ASITE]), (ns, 3))
+    call_jitted(cx[CX_LABSTEP], (ws, ix, fx, qpos, qvel, carray(f64_ptr(fx[X_ACTRL]), fx[X_NU]),
+                                 carray(f64_ptr(fx[X_ABIAS]), nv), carray(f64_ptr(fx[X_APASS]), nv),
+                                 carray(f64_ptr(fx[X_AQM]), fx[X_NM]), carray(f64_ptr(fx[X_AAPP]), nv), xpos, xmat,
+                                 site_xpos))
+    contact_sense_into(ws2, ix2, fx2, cw, cx, qpos, qvel, sensordata, cfrc_ext, subtree_com, site_xpos, site_xmat,
+                       xpos, xmat)
 
 
 @njit(cache=True)

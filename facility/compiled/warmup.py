@@ -70,7 +70,7 @@ def dispatchers(kind: str = "reference", contact: bool = False) -> list:
                FK.base_wrench_into, FK.kuka_ik_into, FK.law_into, FK.lab_finish_into, K.task_into, K.sample_into]
         if contact:  # the contact side's (facility.compiled.facility_contact_kernels)
             out += [FCK.contact_sense_into, FCK.client_command_into, FCK.contact_record_into, FCK.base_contact_into,
-                    FCK.probe_in_contact]
+                    FCK.probe_in_contact, FCK.contact_command_record_into, FCK.contact_step_sense_into]
         return out
     from facility.compiled import reference_pass as RP
 
@@ -303,6 +303,9 @@ def warm_up_facility_contact() -> None:
     geom = np.zeros((2, 80), dtype=np.int32)[:, :2]  # the bindings' contact geom pairs: strided, C for one row
     for g in (geom, geom[:1]):
         FCK.probe_in_contact(g, -1)
+    FCK.contact_command_record_into.compile((ty(f1), ty(i1), ty(i1), ty(i1), ty(f1), ty(i1), ty(f1), ty(0), ty(f1)))
+    FCK.contact_step_sense_into.compile((ty(f1), ty(i1), ty(i1), ty(f1), ty(i1), ty(i1), ty(f1), ty(i1), ty(f1),
+                                         ty(f2), ty(f2), ty(f2)))
     FCK.base_contact_into.compile((ty(f1), ty(i1), ty(i1), ty(f1), ty(i1), ty(f2)) + (ty(f1),) * 4
                                   + (ty(f2), ty(f2), ty(f1), ty(True)))
 
