@@ -76,29 +76,20 @@ def _instrument(cycle, steps: int, patches: list) -> _Timers:
     wrap(pin, "computeGeneralizedGravity", "pin.computeGeneralizedGravity")
     wrap(side, "base_state", "side.base_state")
     wrap(pin, "computeCentroidalMap", "pin.computeCentroidalMap", 1)
-    wrap(FK, "base_wrench_into", "FK.base_wrench_into", 1)
-    wrap(plant.integrator, "_tool_lever", "integrator._tool_lever (pin.updateFramePlacement)", 1)
+    wrap(pin, "updateFramePlacement", "pin.updateFramePlacement (the tool lever's, and the controller's)", 1)
     wrap(CK, "base_contact_into", "CK.base_contact_into", 1)
-    wrap(FK, "base_into", "FK.base_into")
+    wrap(FK, "base_into", "FK.base_into (sample 0, events)", 1)
     wrap(pin, "computeAllTerms", "pin.computeAllTerms")
     wrap(pin, "getFrameJacobian", "pin.getFrameJacobian")
     if cycle.ref_sample is not None:
         wrap(cycle, "ref_sample", "trajectory.sample (Python reference)")
     wrap(FK, "law_into", "FK.law_into")
     wrap(FK, "kuka_ik_into", "FK.kuka_ik_into (servicer IK)")
-    wrap(side, "command", "side.command")
-    if plant.client is not None:
-        cl = plant.client
-        wrap(cl, "_target", "client._target (SE3 products)", 1)
-        wrap(cl.kuka, "solve_command", "client kuka.solve_command", 1)
-    wrap(CK, "client_command_into", "CK.client_command_into", 1)
-    wrap(side, "record_tail", "side.record_tail")
-    wrap(CK, "contact_record_into", "CK.contact_record_into", 1)
+    wrap(side, "command_record", "side.command_record")
+    wrap(CK, "contact_command_record_into", "CK.contact_command_record_into (client KUKA, IK)", 1)
     wrap(FK, "lab_finish_into", "FK.lab_finish_into")
-    wrap(side, "before_step", "side.before_step")
-    wrap(FK, "lab_step_into", "FK.lab_step_into (mj_step)")
-    wrap(side, "sense_tail", "side.sense_tail")
-    wrap(CK, "contact_sense_into", "CK.contact_sense_into", 1)
+    wrap(side, "step_sense", "side.step_sense")
+    wrap(CK, "contact_step_sense_into", "CK.contact_step_sense_into (mj_step)", 1)
     return t
 
 

@@ -6,20 +6,23 @@ sensor (``arm.tool``), wrench feedback or a bumper, the compiled facility cycle
 ``ContactSide``'s stages, in the readable plant's order (facility.plants.facility.FacilityPlant),
 which run facility.compiled.facility_contact_kernels:
 
-* ``sense_tail`` after the step's compiled sensing: ``contact_sense_into`` (both F/T sensors,
-  the client KUKA's encoders and flange, the mockup's pose), the wrist's ``in_contact`` (only
-  when MuJoCo has contacts), the bumper's readable sample;
 * ``base_state``: sample 0 is ``FacilityPlant.base_state`` itself; later samples Pinocchio's
-  centroidal map, ``facility_kernels.base_wrench_into``, the tool lever's Pinocchio call, then
-  ``base_contact_into`` (the state's joints, the two-body port's points, the virtual client's
-  advance with the port's step, the open gripper's condition); readable on their cycle only:
-  a port's first step or a port without the pair, the reaction impulse, ``Gripper.close``;
-* ``command`` after the servicer's IK: ``client_command_into`` (at the KUKA period the client's
-  flange target and the compiled IK, then the servicer's command-interface kernels on a second
-  facility workspace: ``load_kuka``); a refusal is the readable KukaRig.raise_for's SafetyStop;
-  the readable energy rule (a SafetyStop there is the readable loop's);
-* ``record_tail``: ``contact_record_into`` (the F/T, client and port columns), the bumper's record;
-* ``before_step``: the bumper's wrench (readable).
+  centroidal map and the tool frame's placement (the integrator's tool lever), then one kernel,
+  ``base_contact_into`` (the integrator's step: ``facility_kernels.base_wrench_into`` by address;
+  the tool lever; the state's joints; the two-body port's points, the virtual client's advance
+  with the port's step, the open gripper's condition; Pinocchio's (q, v) of the state); readable
+  on their cycle only: a port's first step or a port without the pair, the reaction impulse,
+  ``Gripper.close``;
+* ``command_record`` after the servicer's IK: ``contact_command_record_into`` (the client KUKA:
+  at its period the flange target and the compiled IK, then the servicer's command-interface
+  kernels on a second facility workspace, ``load_kuka``; then the F/T, client and port columns);
+  a refusal is the readable KukaRig.raise_for's SafetyStop; the readable energy rule (a
+  SafetyStop there is the readable loop's) and the bumper's record;
+* ``step_sense`` for a row that passed: the bumper's wrench (readable), ``contact_step_sense_into``
+  (``facility_kernels.lab_step_into`` by address: friction, mj_step, the servicer's sensing; then
+  ``contact_sense_into``: both F/T sensors, the client KUKA's encoders and flange, the mockup's
+  pose), the wrist's ``in_contact`` (only when MuJoCo has contacts), the bumper's readable sample
+  (``sense_tail`` is the same sensing after the run's first, readable-loaded state).
 
 ``bind`` (the run's start) rebinds the readable objects' arrays to views of the contact side's
 workspace ``cw`` and the second KUKA workspace, so their own methods (the controlled stop, the
@@ -122,13 +125,11 @@ class ContactSide:
 
     def _sense_events(self) -> None:
         """The sensing's readable tail: the wrist's in_contact (only when MuJoCo has contacts), the bumper's sample."""
-        p = self.plant
         d = self._d
-        ft = p.ft
-        if ft is not None:  # FTSensor.read's test of the contacts, only when MuJoCo has any
+        if self._has_ft:  # FTSensor.read's test of the contacts, only when MuJoCo has any
             self.cw[CK.FT_INC] = CK.probe_in_contact(d.contact.geom, self._probe) if d.ncon and self._probe >= 0 else 0.0
-        if p.bumper is not None:
-            p.bumper.sample(p.model, d)
+        if self._bumper is not None:
+            self._bumper.sample(self._model, d)
 
     def bind(self) -> None:
         """At the run's start (after the workspace is loaded): the integrator's state into the
@@ -188,11 +189,13 @@ class ContactSide:
         self._won = p._wrench_i is not None
         cx[CK.CX_WON] = int(self._won)
         self._tool_fid = integ._tool_fid
+        self._im, self._idata, self._iq = integ.model, integ.data, integ._q_pin  # _q_pin: a ws view (bind)
+        self._centroidal, self._placement = pin.computeCentroidalMap, pin.updateFramePlacement
         cx[CK.CX_CFT], cx[CK.CX_CCL], cx[CK.CX_CPORT] = self._cols["ft"], self._cols["client"], self._cols["port"]
         cx[CK.CX_LABSTEP] = jitted_address(FK.lab_step_into, (self._ws, self._ix, self._fx, d.qpos, d.qvel, d.ctrl,
                                                               d.qfrc_bias, d.qfrc_passive, d.M, d.qfrc_applied, d.xpos,
                                                               d.xmat, d.site_xpos))
-        self._bumper = p.bumper
+        self._bumper, self._has_ft, self._model = p.bumper, p.ft is not None, m
         self._energy_rule = p._port is not None and p._port.max_emulation_energy_J is not None
         self._tool_zero = np.zeros(3)
         w = cw[CK.CW_FT0 + CK.FT_OUTA:CK.CW_FT0 + CK.FT_OUTA + 6]
@@ -345,8 +348,9 @@ class ContactSide:
             FK.base_into(self._ws, self._ix, self._fx, self._A_unused, self._com0, False)
             return
         # VirtualBaseIntegrator.step, k > 0, momentum form: Pinocchio's two calls, then compiled
-        A = pin.computeCentroidalMap(integ.model, integ.data, integ._q_pin)  # _q_pin[7:] = q: the sensing's
-        tool = pin.updateFramePlacement(integ.model, integ.data, self._tool_fid).translation if self._won \
+        im, idata = self._im, self._idata
+        A = self._centroidal(im, idata, self._iq)  # pin.computeCentroidalMap; _q_pin[7:] = q: the sensing's
+        tool = self._placement(im, idata, self._tool_fid).translation if self._won \
             else self._tool_zero  # VirtualBaseIntegrator._tool_lever's Pinocchio call (the rest compiled)
         cl = p.client
         port = p._port
@@ -387,24 +391,6 @@ class ContactSide:
         if g is not None:  # gripper_closed, for contact_record_into
             self.cw[CK.CW_CL + CK.CL_CLOSED] = 1.0 if g.closed else 0.0
 
-    def command(self, k: int) -> None:
-        """FacilityPlant.command after the servicer's KUKA: the client KUKA (compiled: client_command_into,
-        its flange target and IK at the period included), the energy rule. A SafetyStop is the cycle's ``refused``
-        (the servicer's servo still runs, as readable; the client's push and servo do not)."""
-        p = self.plant
-        try:
-            cl = p.client
-            if cl is not None:  # at a send cycle the flange target and IK too (compiled)
-                code = CK.client_command_into(self._ws2, self._ix2, self.fx2, self.cx, self._vx, k, self._bias,
-                                              self._ctrl)
-                if code:  # the readable solve_command's SafetyStop (KukaRig.raise_for on the compiled IK's state)
-                    cl.kuka.raise_for(code, self._pend2.copy())
-                    raise AssertionError(f"compiled client KUKA IK code {code} without a SafetyStop")
-            if p._port is not None and p._port.max_emulation_energy_J is not None and p._energy_rule_armed:
-                p._energy_rule(k)
-        except SafetyStop as exc:
-            self.cycle.refused = exc
-
     def command_record(self, k: int, row) -> None:
         """``command`` and ``record_tail`` in one compiled call (contact_command_record_into: the client KUKA
         unless the servicer's refused, then the contact columns); the refusal's SafetyStop, the readable energy
@@ -433,22 +419,6 @@ class ContactSide:
         CK.contact_step_sense_into(self._ws, self._ix, self._fx, self._ws2, self._ix2, self.fx2, self.cw, self.cx,
                                    self._sd, self._cfrc, self._subtree, self._site_xmat)
         self._sense_events()
-
-    def record_tail(self, row) -> None:
-        """FacilityPlant.record_extra after its first 35 columns (contact_record_into; the bumper's here)."""
-        cols = self._cols
-        CK.contact_record_into(self._ws2, self._ix2, self.cw, self.cx, row, cols["ft"], cols["client"], cols["port"],
-                               self._vx, self._energy, self._alpha)
-        if cols["bumper"] >= 0:
-            p = self.plant
-            a = cols["bumper"]
-            p.bumper.record(row[a:a + 7], p._R_il, p._p_il)
-
-    def before_step(self) -> None:
-        """FacilityPlant.step's head: the bumper's wrench on the mockup, held over this step."""
-        if self.plant.bumper is not None:
-            self.plant.bumper.apply(self.plant.data)
-
 
 def _rebind(obj, name: str, view: np.ndarray) -> None:
     """``obj.name``'s values into ``view`` (a slice of the contact side's cw), and ``obj.name`` = that view."""
