@@ -43,10 +43,9 @@ from facility.compiled import facility_contact_kernels as CK
 from facility.compiled import facility_kernels as FK
 from facility.compiled import kernels as K
 from facility.compiled.cfunc import address_of, jitted_address
-from facility.compiled.kuka_workspace import load_kuka, sync_kuka
+from facility.compiled.kuka_workspace import bind_client_kuka, sync_kuka
 from facility.compiled.layout import Workspace, facility_sizes
 from facility.errors import SafetyStop
-from facility.kuka_ik.kernels import rig_command_into
 from facility.tool.ft_sensor import FT_CHANNELS
 
 __all__ = ["ContactSide", "contact_why_not", "N_BASE_EXTRA"]
@@ -228,28 +227,10 @@ class ContactSide:
         cw[o + CK.CL_RBL:o + CK.CL_RBL + 9] = kr._R_base_lab.ravel()
         cw[o + CK.CL_PLB:o + CK.CL_PLB + 3] = kr._p_lab_base
         cw[o + CK.CL_CLOSED] = 1.0 if cl.gripper is not None and cl.gripper.closed else 0.0
-        load_kuka(self.w2, self.fx2, kr)
-        b = self.w2.block
-        for obj, name, blk in ((kr, "q", FK.F_KQ), (kr, "qd", FK.F_KQD), (kr, "q_cmd", FK.F_KQC),
-                               (kr, "flange_pos", FK.F_FLANGE), (kr, "tau", FK.F_STAU), (kr, "_integral", FK.F_SINT),
-                               (kr, "_q_warm", FK.F_IKWARM), (kr, "_q_prev_cmd", FK.F_IKPREV),
-                               (kr.ik, "_stats", FK.F_IKSTAT)):  # the IK's warm start, last command, stats
-            view = b(blk)
-            view[:] = getattr(obj, name)
-            setattr(obj, name, view)
-        # The client's flange target (ClientSide._flange_target_of) with its fixed ends, A = T_base2_lab
-        # T_lab_inertial (Pinocchio's product, as the readable chain's first), B = T_client_flange; the IK's P
-        # and speed-check interval (KukaRig.solve_command's), rig_command_into's machine code
-        A, B = kr.T_base_lab * cl.T_lab_inertial, cl.T_client_flange
-        b(FK.F_TAR)[:], b(FK.F_TAP)[:] = A.rotation.ravel(), A.translation
-        b(FK.F_TBR)[:], b(FK.F_TBP)[:] = B.rotation.ravel(), B.translation
-        b(FK.F_IKP)[:] = kr.ik.P
-        b(FK.F_IKDT)[0] = kr.cmd.period_cycles * kr.dt_s
-        cx[CK.CX_RIGCMD] = jitted_address(rig_command_into, (b(FK.F_IKP), np.empty((3, 3)), np.empty(3), b(FK.F_IKWARM),
-                                                             b(FK.F_IKPREV), float(b(FK.F_IKDT)[0]), b(FK.F_PEND),
-                                                             b(FK.F_IKSTAT)), returns="int64")
-        self._pend2 = b(FK.F_PEND)
-        self._bias, self._ctrl = d.qfrc_bias, d.ctrl
+        # the client KUKA on the second workspace: its state, IK and flange target's fixed ends (kuka_workspace)
+        cx[CK.CX_RIGCMD] = bind_client_kuka(self.w2, self.fx2, kr, kr.T_base_lab * cl.T_lab_inertial,
+                                            cl.T_client_flange)
+        self._pend2 = self.w2.block(FK.F_PEND)
         self._vx, self._vp = cl.virtual._x, cl.virtual._p
         g = cl.gripper
         if g is not None:  # its condition in base_contact_into while open; Gripper.close stays readable

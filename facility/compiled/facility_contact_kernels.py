@@ -33,88 +33,38 @@ methods (the controlled stop, the summary) read the same state.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
-
-from numba import carray
+from numba import carray, njit
 
 from facility.compiled.cfunc import call_jitted, call_jitted_i64, call_void, f64_ptr
-from facility.compiled.facility_kernels import (F_COUT, F_CVEL, F_FLANGE, F_IKDT, F_IKP, F_IKPREV, F_IKSTAT,
-                                                F_IKWARM, F_KQ, F_KQC, F_KQD, F_PEND, F_SBIAS, F_SCAL, F_SINT, F_SKD,
-                                                F_SKI, F_SKP, F_SLIM, F_STAU, F_TAP, F_TAR, F_TBP, F_TBR, S_KDT,
-                                                X_KACT, X_KQ, X_KV, X_PENDING, X_PERIOD, X_REFUSED, X_FSITE, _current,
-                                                _push)
+from facility.compiled.facility_kernels import (F_COMB, F_COUT, F_CVEL, F_FLANGE, F_IKDT, F_IKP, F_IKPREV,
+                                                F_IKSTAT, F_IKWARM, F_KQ, F_KQC, F_KQD, F_PEND, F_SBIAS, F_SCAL,
+                                                F_SINT, F_SKD, F_SKI, F_SKP, F_SLIM, F_STAU, F_TAP, F_TAR, F_TBP,
+                                                F_TBR, S_KDT, X_AAPP, X_ABIAS, X_ACTRL, X_APASS, X_AQM, X_AQPOS,
+                                                X_AQVEL, X_ASITE, X_AXMAT, X_AXPOS, X_FSITE, X_KACT, X_KQ, X_KV,
+                                                X_NBODY, X_NM, X_NQ, X_NSITE, X_NU, X_NV, X_PENDING, X_PERIOD,
+                                                X_REFUSED, _current, _push)
 from facility.client.virtual_kernels import step_into
 from facility.client_robot.kernels import flange_target_rot_into, flange_wrench_to_com_into
 from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B_Q, B_QD, B_QPIN, B_VPIN, _m, _v
-from facility.compiled.facility_kernels import (F_COMB, X_AAPP, X_ABIAS, X_ACTRL, X_APASS, X_AQM, X_AQPOS, X_AQVEL,
-                                                X_ASITE, X_AXMAT, X_AXPOS, X_NBODY, X_NM, X_NQ, X_NSITE, X_NU, X_NV)
 from controllers.kernels import load_servicer_state
 from facility.kuka_ik.kernels import P_SIZE
 from facility.passivity.pair import pair_port_step
 from facility.kernels import pose_chain_into, servo_into
 from facility.tool.ft_sensor import process_into
+from facility.compiled.facility_contact_layout import (  # noqa: F401 - the layout, re-exported as before
+    CL_CLOSED, CL_EYE, CL_LABPOS, CL_LABROT, CL_PIL, CL_PLB, CL_RBL, CL_RIL, CL_SIZE, CL_TMP, CL_ZERO, CP_ALPHA,
+    CP_AUX, CP_DPEND, CP_E, CP_FB, CP_FORCE, CP_FPREV, CP_GPAR, CP_GV1, CP_GV2, CP_IJ, CP_IMP, CP_INVI, CP_LEVER,
+    CP_PEAKS, CP_PIL, CP_POINT, CP_PSCOM, CP_PSNOW, CP_PSPREV, CP_PTL, CP_PTV, CP_QDPREV, CP_QLABNOW, CP_QPREV,
+    CP_RBPREV, CP_RI, CP_RIS, CP_SCAL, CP_SIZE, CP_SQ, CP_SQD, CP_TOOLB, CP_VC, CP_WCOM, CP_Z6, CW_CL, CW_CP, CW_FT0,
+    CW_FT1, CW_SIZE, CX_ACC, CX_ACTIVE, CX_BWRENCH, CX_CBODY, CX_CCL, CX_CFT, CX_CLIENT, CX_CORIGIN, CX_CPORT,
+    CX_DADDR, CX_FT, CX_GBYDIST, CX_GBYTIME, CX_GRIP, CX_GS1, CX_GS2, CX_INFLIGHT, CX_LABSTEP, CX_MADDR, CX_MAT2QUAT,
+    CX_OBJVEL, CX_PORT, CX_RIGCMD, CX_ROTVEC, CX_SITEOBJ, CX_SIZE, CX_TOOLSITE, CX_VEL, CX_VMODE, CX_WON, CX_WRIST,
+    FT_ACC, FT_COM, FT_COMP, FT_INC, FT_INER, FT_MASS, FT_OUTA, FT_RA, FT_RAW, FT_SCR, FT_SIZE, FT_SLOTS, FT_TRUTH,
+    FT_VEL, SC_AMAX, SC_DT, SC_FFLOOR, SC_H, SC_MASS, SC_VDT, SC_VFLOOR)
 
 __all__ = ["contact_sense_into", "client_command_into", "contact_record_into", "base_contact_into", "probe_in_contact",
            "contact_command_record_into", "contact_step_sense_into", "CX_SIZE", "CW_SIZE",
            "FT_SIZE", "CL_SIZE"]
-
-# cx slots: flags, MuJoCo's addresses, the client KUKA's flange frame, then per F/T sensor s (0 the wrist,
-# 1 the client's flange) FT_SLOTS slots from CX_FT + FT_SLOTS * s: site, body, root body, force and torque
-# sensordata addresses, want the wrench in axes a (the wrist with wrench feedback)
-(CX_WRIST, CX_CLIENT, CX_SITEOBJ, CX_ACC, CX_VEL, CX_MADDR, CX_DADDR, CX_MAT2QUAT, CX_CBODY, CX_CORIGIN,
- CX_PORT, CX_ROTVEC, CX_TOOLSITE, CX_ACTIVE, CX_INFLIGHT, CX_VMODE, CX_GRIP, CX_GBYTIME, CX_GBYDIST, CX_GS1, CX_GS2,
- CX_OBJVEL, CX_FT) = range(23)
-# CX_PORT: 1 with the two-body port (ClientPort.bind_pair), 0 without a port; CX_ROTVEC: mju_rotVecQuat's
-# address; CX_TOOLSITE: the LWR's tool site; CX_ACTIVE, CX_INFLIGHT: the port's controller flags;
-# CX_VMODE: the virtual client's integrator (facility.client.virtual_kernels); CX_GRIP: 1 while a gripper is
-# open (its condition is evaluated), CX_GBYTIME / CX_GBYDIST: its conditions, CX_GS1 / CX_GS2: its sites;
-# CX_OBJVEL: mj_objectVelocity's address
-FT_SLOTS = 6
-# After the sensors' slots: the machine code of facility.kuka_ik.kernels.rig_command_into (cfunc.jitted_address),
-# which client_command_into calls by address (numba does not compile the IK again into it)
-CX_RIGCMD = CX_FT + 2 * FT_SLOTS
-# facility_kernels.base_wrench_into's machine code (called by address from base_contact_into), the wrist's
-# compensated wrench drives the base (wrench feedback: 1), the integrator's tool frame in Pinocchio (unused here)
-CX_BWRENCH, CX_WON = CX_RIGCMD + 1, CX_RIGCMD + 2
-# contact_record_into's first columns (FT, client, port; -1: none), facility_kernels.lab_step_into's machine code
-CX_CFT, CX_CCL, CX_CPORT, CX_LABSTEP = CX_RIGCMD + 3, CX_RIGCMD + 4, CX_RIGCMD + 5, CX_RIGCMD + 6
-CX_SIZE = CX_RIGCMD + 7
-
-# One F/T sensor's block of cw (offsets in it): raw, compensated, truth, the sensor frame's acceleration
-# and velocity (mj_object*: [angular; linear], local axes), the load's COM, inertia (3x3), mass, a scratch
-# wrench, R_a_world (3x3), the wrench in axes a, in_contact
-(FT_RAW, FT_COMP, FT_TRUTH, FT_ACC, FT_VEL, FT_COM, FT_INER, FT_MASS, FT_SCR, FT_RA, FT_OUTA,
- FT_INC) = (0, 6, 12, 18, 24, 30, 33, 42, 43, 49, 58, 64)
-FT_SIZE = 65
-# The client's block (after the two sensors'): T_inertial_lab (R 3x3, p), the mockup's pose chain's identity
-# mount (eye, zero), the mockup's pose in inertial axes (lab_pos, lab_rot), the client KUKA's base (R_base_lab,
-# p_lab_base), a scratch 3-vector, gripper_closed (1.0/0.0)
-(CL_RIL, CL_PIL, CL_EYE, CL_ZERO, CL_LABPOS, CL_LABROT, CL_RBL, CL_PLB, CL_TMP, CL_CLOSED) = (
-    0, 9, 12, 21, 24, 27, 36, 45, 48, 51)
-CL_SIZE = 52
-# The virtual base's tail and the client's advance (after the client's block): the integrator state's joints
-# (state q, qd; the previous sample's q, qd), the two-body port (facility.passivity.port.ClientPort: the
-# observer's E, alpha, u; p_s_prev, r_b_prev, F_prev, d_pending, peaks, v_c, aux, point, the points now
-# (p_s, q_lab), 1 / the client's body inertia), the plant's tool points (virtual, lab), T_inertial_lab's p,
-# the client's wrench about its COM, its contact impulse, R_is, r_i, p_s_com, scalars (SC_*)
-(CP_SQ, CP_SQD, CP_QPREV, CP_QDPREV, CP_E, CP_ALPHA, CP_FORCE, CP_PSPREV, CP_RBPREV, CP_FPREV, CP_DPEND, CP_PEAKS,
- CP_VC, CP_AUX, CP_POINT, CP_PSNOW, CP_QLABNOW, CP_INVI, CP_PTV, CP_PTL, CP_PIL, CP_WCOM, CP_IMP, CP_RIS, CP_RI,
- CP_PSCOM, CP_SCAL) = (0, 7, 14, 21, 28, 31, 34, 37, 40, 43, 46, 49, 51, 54, 64, 67, 70, 73, 76, 79, 82, 85, 91, 94,
-                       103, 106, 109)
-CP_TOOLB = 116  # the integrator's tool point in the base frame (VirtualBaseIntegrator._tool_b) (3,)
-# the gripper (facility.client.capture.Gripper): close_at_t_s, max_distance_m, max_speed_mps, after_t_s,
-# the two sites' velocities (mj_objectVelocity, world axes)
-CP_GPAR, CP_GV1, CP_GV2 = 119, 123, 129
-# the integrator's wrench-step arrays (VirtualBaseIntegrator._lever_b (3,), _J (6,), _Fb (6,)), zeros for no
-# wrench (6,)
-CP_LEVER, CP_IJ, CP_FB, CP_Z6 = 135, 138, 144, 150
-CP_SIZE = 156
-# CP_SCAL: the port's h [s], alpha_max [N s/m], v_floor [m/s], f_floor [N]; the virtual client's mass [kg],
-# the client side's dt [s] (ClientSide.dt_s), the virtual client's step [s] (VirtualClient.dt_s)
-SC_H, SC_AMAX, SC_VFLOOR, SC_FFLOOR, SC_MASS, SC_DT, SC_VDT = range(7)
-CW_FT0, CW_FT1, CW_CL = 0, FT_SIZE, 2 * FT_SIZE
-CW_CP = 2 * FT_SIZE + CL_SIZE
-CW_SIZE = CW_CP + CP_SIZE
 
 
 @njit(cache=True)

@@ -10,7 +10,7 @@ import numpy as np
 from facility.compiled import facility_kernels as FK
 from facility.compiled.layout import Workspace
 
-__all__ = ["load_kuka", "sync_kuka"]
+__all__ = ["load_kuka", "sync_kuka", "bind_client_kuka"]
 
 
 def load_kuka(w: Workspace, fx: np.ndarray, kuka) -> None:
@@ -55,6 +55,34 @@ def sync_kuka(w: Workspace, fx: np.ndarray, kuka, k: int) -> None:
                      (FK.F_CRAMP, cmd._ramp_vel), (FK.F_COUT, cmd._out), (FK.F_CVEL, cmd._vel)):
         arr[:] = b(blk)
     cmd._k_now = max(cmd._k_now, k - 1)
+
+
+def bind_client_kuka(w: Workspace, fx: np.ndarray, kuka, A, B) -> int:
+    """The client KUKA for facility.compiled.facility_contact_kernels.client_command_into: ``load_kuka``, its
+    state, IK warm start, last command and stats rebound to views of ``w`` (the readable KukaRig's methods read
+    the compiled state), its flange target's fixed ends A = T_base2_lab T_lab_inertial (Pinocchio's product,
+    the readable chain's first) and B = T_client_flange (pin.SE3), the IK's P and speed-check interval
+    (KukaRig.solve_command's). Returns the machine code's address of the IK (kuka_ik.kernels.rig_command_into,
+    cfunc.jitted_address) for the argument types the kernel passes."""
+    from facility.compiled.cfunc import jitted_address
+    from facility.kuka_ik.kernels import rig_command_into
+
+    load_kuka(w, fx, kuka)
+    b = w.block
+    for obj, name, blk in ((kuka, "q", FK.F_KQ), (kuka, "qd", FK.F_KQD), (kuka, "q_cmd", FK.F_KQC),
+                           (kuka, "flange_pos", FK.F_FLANGE), (kuka, "tau", FK.F_STAU), (kuka, "_integral", FK.F_SINT),
+                           (kuka, "_q_warm", FK.F_IKWARM), (kuka, "_q_prev_cmd", FK.F_IKPREV),
+                           (kuka.ik, "_stats", FK.F_IKSTAT)):
+        view = b(blk)
+        view[:] = getattr(obj, name)
+        setattr(obj, name, view)
+    b(FK.F_TAR)[:], b(FK.F_TAP)[:] = A.rotation.ravel(), A.translation
+    b(FK.F_TBR)[:], b(FK.F_TBP)[:] = B.rotation.ravel(), B.translation
+    b(FK.F_IKP)[:] = kuka.ik.P
+    b(FK.F_IKDT)[0] = kuka.cmd.period_cycles * kuka.dt_s
+    return jitted_address(rig_command_into, (b(FK.F_IKP), np.empty((3, 3)), np.empty(3), b(FK.F_IKWARM),
+                                             b(FK.F_IKPREV), float(b(FK.F_IKDT)[0]), b(FK.F_PEND), b(FK.F_IKSTAT)),
+                          returns="int64")
 
 
 def _indices(adr, size: int) -> np.ndarray:
