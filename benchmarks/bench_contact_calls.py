@@ -145,7 +145,8 @@ def main() -> int:
     cyc_timed = summary["_stage_ns"].sum(axis=1) / 1e3
     n = len(cyc_timed)
     send = np.arange(n) % period == 0
-    print(f"{args.scenario}: {n} cycles, compiled facility cycle, KUKA period {period} (send cycles: k % {period} == 0)")
+    print(f"{args.scenario}: {n} cycles, compiled facility cycle, KUKA period {period} "
+          f"(send cycles: k % {period} == 0)")
     print(f"cycle median [us]: unwrapped {np.median(cyc_plain[np.arange(len(cyc_plain)) % n % period == 0]):.1f} "
           f"send / {np.median(cyc_plain[np.arange(len(cyc_plain)) % n % period != 0]):.1f} other "
           f"(two runs); wrapped {np.median(cyc_timed[send]):.1f} send / {np.median(cyc_timed[~send]):.1f} other")

@@ -38,6 +38,6 @@ def test_flange_target_is_the_readable_chain_bit_for_bit():
         R_c = c.rotation + rng.normal(scale=1e-13, size=(3, 3))
         ref = base_lab * lab_inertial * pin.SE3(R_c, c.translation) * client_flange
         A = base_lab * lab_inertial
-        flange_target_rot_into(A.rotation, A.translation, np.ascontiguousarray(c.translation), np.ascontiguousarray(R_c),
-                               client_flange.rotation, client_flange.translation, R, p)
+        flange_target_rot_into(A.rotation, A.translation, np.ascontiguousarray(c.translation),
+                               np.ascontiguousarray(R_c), client_flange.rotation, client_flange.translation, R, p)
         assert np.array_equal(R, ref.rotation) and np.array_equal(p, ref.translation)

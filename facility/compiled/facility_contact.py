@@ -195,6 +195,15 @@ class ContactSide:
                                                               d.qfrc_bias, d.qfrc_passive, d.M, d.qfrc_applied, d.xpos,
                                                               d.xmat, d.site_xpos))
         self._bumper, self._has_ft, self._model = p.bumper, p.ft is not None, m
+        ws2, ix2, fx2 = self.w2.ws, self.w2.ix, self.fx2  # the combined kernels' callees, by address
+        cx[CK.CX_SENSEFN] = jitted_address(CK.contact_sense_into, (
+            ws2, ix2, fx2, cw, cx, d.qpos, d.qvel, d.sensordata, d.cfrc_ext, d.subtree_com, d.site_xpos, d.site_xmat,
+            d.xpos, d.xmat))
+        vx = np.zeros(6) if p.client is None else p.client.virtual._x
+        cx[CK.CX_CMDFN] = jitted_address(CK.client_command_into, (ws2, ix2, fx2, cx, vx, 0, d.qfrc_bias, d.ctrl),
+                                         returns="int64")
+        cx[CK.CX_RECFN] = jitted_address(CK.contact_record_into, (ws2, ix2, cw, cx, np.zeros(1), 0, 0, 0, vx, cw[:3],
+                                                                  cw[:3]))
         self._energy_rule = p._port is not None and p._port.max_emulation_energy_J is not None
         self._tool_zero = np.zeros(3)
         w = cw[CK.CW_FT0 + CK.FT_OUTA:CK.CW_FT0 + CK.FT_OUTA + 6]

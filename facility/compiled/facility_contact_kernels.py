@@ -57,6 +57,7 @@ from facility.compiled.facility_contact_layout import (  # noqa: F401 - the layo
     CP_PEAKS, CP_PIL, CP_POINT, CP_PSCOM, CP_PSNOW, CP_PSPREV, CP_PTL, CP_PTV, CP_QDPREV, CP_QLABNOW, CP_QPREV,
     CP_RBPREV, CP_RI, CP_RIS, CP_SCAL, CP_SIZE, CP_SQ, CP_SQD, CP_TOOLB, CP_VC, CP_WCOM, CP_Z6, CW_CL, CW_CP, CW_FT0,
     CW_FT1, CW_SIZE, CX_ACC, CX_ACTIVE, CX_BWRENCH, CX_CBODY, CX_CCL, CX_CFT, CX_CLIENT, CX_CORIGIN, CX_CPORT,
+    CX_CMDFN, CX_RECFN, CX_SENSEFN,
     CX_DADDR, CX_FT, CX_GBYDIST, CX_GBYTIME, CX_GRIP, CX_GS1, CX_GS2, CX_INFLIGHT, CX_LABSTEP, CX_MADDR, CX_MAT2QUAT,
     CX_OBJVEL, CX_PORT, CX_RIGCMD, CX_ROTVEC, CX_SITEOBJ, CX_SIZE, CX_TOOLSITE, CX_VEL, CX_VMODE, CX_WON, CX_WRIST,
     FT_ACC, FT_COM, FT_COMP, FT_INC, FT_INER, FT_MASS, FT_OUTA, FT_RA, FT_RAW, FT_SCR, FT_SIZE, FT_SLOTS, FT_TRUTH,
@@ -170,15 +171,16 @@ def contact_command_record_into(ws2, ix2, fx2, fx, cw, cx, vx, k, row):
     """FacilityPlant.command's client part and record_extra's contact columns in one call: with a client and
     unless the servicer's KUKA refused this cycle (fx[X_REFUSED]: the readable command raised before it),
     client_command_into on the lab's qfrc_bias and ctrl (viewed from fx's addresses); then
-    contact_record_into at the columns cx[CX_CFT], cx[CX_CCL], cx[CX_CPORT], the port's energy and damping
+    contact_record_into (both by their addresses cx[CX_CMDFN], cx[CX_RECFN]) at the columns cx[CX_CFT],
+    cx[CX_CCL], cx[CX_CPORT], the port's energy and damping
     from cw. Returns client_command_into's code (0, or the client IK's refusal)."""
     code = 0
     if cx[CX_CLIENT] and not fx[X_REFUSED]:
-        code = client_command_into(ws2, ix2, fx2, cx, vx, k, carray(f64_ptr(fx[X_ABIAS]), fx[X_NV]),
-                                   carray(f64_ptr(fx[X_ACTRL]), fx[X_NU]))
+        code = call_jitted_i64(cx[CX_CMDFN], (ws2, ix2, fx2, cx, vx, k, carray(f64_ptr(fx[X_ABIAS]), fx[X_NV]),
+                                              carray(f64_ptr(fx[X_ACTRL]), fx[X_NU])))  # client_command_into
     o = CW_CP
-    contact_record_into(ws2, ix2, cw, cx, row, cx[CX_CFT], cx[CX_CCL], cx[CX_CPORT], vx, cw[o + CP_E:o + CP_E + 3],
-                        cw[o + CP_ALPHA:o + CP_ALPHA + 3])
+    call_jitted(cx[CX_RECFN], (ws2, ix2, cw, cx, row, cx[CX_CFT], cx[CX_CCL], cx[CX_CPORT], vx,
+                               cw[o + CP_E:o + CP_E + 3], cw[o + CP_ALPHA:o + CP_ALPHA + 3]))  # contact_record_into
     return code
 
 
@@ -186,7 +188,8 @@ def contact_command_record_into(ws2, ix2, fx2, fx, cw, cx, vx, k, row):
 def contact_step_sense_into(ws, ix, fx, ws2, ix2, fx2, cw, cx, sensordata, cfrc_ext, subtree_com, site_xmat):
     """FacilityPlant.step after the bumper's wrench and the next cycle's sensing: facility_kernels.lab_step_into
     (the friction, mj_step, the servicer's sensing; by its address cx[CX_LABSTEP], on MjData's buffers viewed
-    from fx's addresses), then contact_sense_into (the F/T sensors, the client KUKA, the mockup's pose)."""
+    from fx's addresses), then contact_sense_into (by its address cx[CX_SENSEFN]: the F/T sensors, the client
+    KUKA, the mockup's pose)."""
     nv, nb, ns = fx[X_NV], fx[X_NBODY], fx[X_NSITE]
     qpos, qvel = carray(f64_ptr(fx[X_AQPOS]), fx[X_NQ]), carray(f64_ptr(fx[X_AQVEL]), nv)
     xpos, xmat = carray(f64_ptr(fx[X_AXPOS]), (nb, 3)), carray(f64_ptr(fx[X_AXMAT]), (nb, 9))
@@ -195,8 +198,8 @@ def contact_step_sense_into(ws, ix, fx, ws2, ix2, fx2, cw, cx, sensordata, cfrc_
                                  carray(f64_ptr(fx[X_ABIAS]), nv), carray(f64_ptr(fx[X_APASS]), nv),
                                  carray(f64_ptr(fx[X_AQM]), fx[X_NM]), carray(f64_ptr(fx[X_AAPP]), nv), xpos, xmat,
                                  site_xpos))
-    contact_sense_into(ws2, ix2, fx2, cw, cx, qpos, qvel, sensordata, cfrc_ext, subtree_com, site_xpos, site_xmat,
-                       xpos, xmat)
+    call_jitted(cx[CX_SENSEFN], (ws2, ix2, fx2, cw, cx, qpos, qvel, sensordata, cfrc_ext, subtree_com, site_xpos,
+                                 site_xmat, xpos, xmat))  # contact_sense_into
 
 
 @njit(cache=True)

@@ -24,7 +24,10 @@ CX_RIGCMD = CX_FT + 2 * FT_SLOTS
 CX_BWRENCH, CX_WON = CX_RIGCMD + 1, CX_RIGCMD + 2
 # contact_record_into's first columns (FT, client, port; -1: none), facility_kernels.lab_step_into's machine code
 CX_CFT, CX_CCL, CX_CPORT, CX_LABSTEP = CX_RIGCMD + 3, CX_RIGCMD + 4, CX_RIGCMD + 5, CX_RIGCMD + 6
-CX_SIZE = CX_RIGCMD + 7
+# the machine code of client_command_into, contact_record_into and contact_sense_into (the combined kernels call
+# them by address: numba does not compile them again inside those)
+CX_CMDFN, CX_RECFN, CX_SENSEFN = CX_RIGCMD + 7, CX_RIGCMD + 8, CX_RIGCMD + 9
+CX_SIZE = CX_RIGCMD + 10
 
 # One F/T sensor's block of cw (offsets in it): raw, compensated, truth, the sensor frame's acceleration
 # and velocity (mj_object*: [angular; linear], local axes), the load's COM, inertia (3x3), mass, a scratch
