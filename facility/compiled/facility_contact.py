@@ -6,19 +6,23 @@ sensor (``arm.tool``), wrench feedback or a bumper, the compiled facility cycle
 ``ContactSide``'s stages, in the readable plant's order (facility.plants.facility.FacilityPlant),
 which run facility.compiled.facility_contact_kernels:
 
-* ``sense_tail`` after the step's compiled sensing: ``contact_sense_into`` (both F/T sensors,
-  the client KUKA's encoders and flange, the mockup's pose), the wrist's ``in_contact`` (only
-  when MuJoCo has contacts), the bumper's readable sample;
 * ``base_state``: sample 0 is ``FacilityPlant.base_state`` itself; later samples Pinocchio's
-  centroidal map, ``facility_kernels.base_wrench_into``, the tool lever's Pinocchio call, then
-  ``base_contact_into`` (the state's joints, the two-body port's points, the virtual client's
-  advance with the port's step, the open gripper's condition); readable on their cycle only:
-  a port's first step or a port without the pair, the reaction impulse, ``Gripper.close``;
-* ``command`` after the servicer's IK: the client KUKA's IK at its period (KukaRig.solve_command),
-  ``client_command_into`` (the servicer's command-interface kernels on a second facility
-  workspace: ``load_kuka``), the readable energy rule (a SafetyStop there is the readable loop's);
-* ``record_tail``: ``contact_record_into`` (the F/T, client and port columns), the bumper's record;
-* ``before_step``: the bumper's wrench (readable).
+  centroidal map and the tool frame's placement (the integrator's tool lever), then one kernel,
+  ``base_contact_into`` (the integrator's step: ``facility_kernels.base_wrench_into`` by address;
+  the tool lever; the state's joints; the two-body port's points, the virtual client's advance
+  with the port's step, the open gripper's condition; Pinocchio's (q, v) of the state); readable
+  on their cycle only: a port's first step or a port without the pair, the reaction impulse,
+  ``Gripper.close``;
+* ``command_record`` after the servicer's IK: ``contact_command_record_into`` (the client KUKA:
+  at its period the flange target and the compiled IK, then the servicer's command-interface
+  kernels on a second facility workspace, ``load_kuka``; then the F/T, client and port columns);
+  a refusal is the readable KukaRig.raise_for's SafetyStop; the readable energy rule (a
+  SafetyStop there is the readable loop's) and the bumper's record;
+* ``step_sense`` for a row that passed: the bumper's wrench (readable), ``contact_step_sense_into``
+  (``facility_kernels.lab_step_into`` by address: friction, mj_step, the servicer's sensing; then
+  ``contact_sense_into``: both F/T sensors, the client KUKA's encoders and flange, the mockup's
+  pose), the wrist's ``in_contact`` (only when MuJoCo has contacts), the bumper's readable sample
+  (``sense_tail`` is the same sensing after the run's first, readable-loaded state).
 
 ``bind`` (the run's start) rebinds the readable objects' arrays to views of the contact side's
 workspace ``cw`` and the second KUKA workspace, so their own methods (the controlled stop, the
@@ -38,8 +42,8 @@ from facility.client_robot.rig import CLIENT_FACILITY_CHANNELS
 from facility.compiled import facility_contact_kernels as CK
 from facility.compiled import facility_kernels as FK
 from facility.compiled import kernels as K
-from facility.compiled.cfunc import address_of
-from facility.compiled.kuka_workspace import load_kuka, sync_kuka
+from facility.compiled.cfunc import address_of, jitted_address
+from facility.compiled.kuka_workspace import bind_client_kuka, sync_kuka
 from facility.compiled.layout import Workspace, facility_sizes
 from facility.errors import SafetyStop
 from facility.tool.ft_sensor import FT_CHANNELS
@@ -61,7 +65,8 @@ def contact_why_not(plant) -> str | None:
     c = plant.client
     if c is not None:  # what the contact kernels do in the readable objects' place
         kuka = c.kuka
-        parts += [(c, ("sense", "advance", "command", "record", "flange_target_of")), (c.virtual, ("step",)),
+        parts += [(c, ("sense", "advance", "command", "record", "flange_target_of", "_flange_target_of", "_target")),
+                  (c.virtual, ("step",)),
                   (c.ft, ("read", "record")), (kuka, ("command", "solve_command", "read", "_servo")),
                   (kuka.cmd, ("push", "current")), (kuka.ik, ("solve",)), (kuka.kin, ("check_velocity",)),
                   (kuka.kin.limits, ("check_velocity", "check_position"))]
@@ -91,6 +96,7 @@ class ContactSide:
         self._ws, self._ix, self._fx = cycle.w.ws, cycle.w.ix, cycle.fx
         self._com0 = plant.integrator.data.com[0]  # a view Pinocchio's computeCentroidalMap rewrites in place
         self._zeros6 = np.zeros(6)
+        self._A_unused = np.zeros((6, plant.integrator.model.nv))  # base_into's map when it only loads (q, v)
         c = cycle.fx_c0 + N_BASE_EXTRA
         self._cols = {"ft": -1, "client": -1, "bumper": -1, "port": -1}  # record_extra's tail: where each starts
         for kind, size in (("ft", len(FT_CHANNELS) if plant.ft is not None else 0),
@@ -104,7 +110,6 @@ class ContactSide:
         # KUKA's second facility workspace (its numbers at the servicer's block ids: the same kernels run it)
         self.cw = np.zeros(CK.CW_SIZE)
         self.cx = np.zeros(CK.CX_SIZE, dtype=np.int64)
-        self._cx_joints = np.zeros(CK.CX_SIZE, dtype=np.int64)  # CX_CLIENT 0: base_contact_into copies the joints only
         kr = None if plant.client is None else plant.client.kuka
         cap = 1 if kr is None else kr.cmd._cap
         self.w2 = Workspace(7, 1, np.zeros((0, 4), dtype=np.int64), facility_sizes(cap))
@@ -113,15 +118,17 @@ class ContactSide:
     def sense_tail(self) -> None:
         """FacilityPlant.sense after the LWR, KUKA and pose chain (the compiled pass's): the F/T sensors and
         the client KUKA compiled (contact_sense_into), the wrist's in_contact and the bumper's sample here."""
-        p = self.plant
-        d = self._d
         CK.contact_sense_into(self._ws2, self._ix2, self.fx2, self.cw, self.cx, self._qpos, self._qvel, self._sd,
                               self._cfrc, self._subtree, self._site_xpos, self._site_xmat, self._xpos, self._xmat)
-        ft = p.ft
-        if ft is not None:  # FTSensor.read's test of the contacts, only when MuJoCo has any
+        self._sense_events()
+
+    def _sense_events(self) -> None:
+        """The sensing's readable tail: the wrist's in_contact (only when MuJoCo has contacts), the bumper's sample."""
+        d = self._d
+        if self._has_ft:  # FTSensor.read's test of the contacts, only when MuJoCo has any
             self.cw[CK.FT_INC] = CK.probe_in_contact(d.contact.geom, self._probe) if d.ncon and self._probe >= 0 else 0.0
-        if p.bumper is not None:
-            p.bumper.sample(p.model, d)
+        if self._bumper is not None:
+            self._bumper.sample(self._model, d)
 
     def bind(self) -> None:
         """At the run's start (after the workspace is loaded): the integrator's state into the
@@ -174,10 +181,39 @@ class ContactSide:
         integ = p.integrator
         for obj, name, off, size in ((integ.state, "q_rad", CK.CP_SQ, 7), (integ.state, "qd_radps", CK.CP_SQD, 7),
                                      (integ, "_q_prev", CK.CP_QPREV, 7), (integ, "_qd_prev", CK.CP_QDPREV, 7),
-                                     (integ, "_tool_b", CK.CP_TOOLB, 3)):
+                                     (integ, "_tool_b", CK.CP_TOOLB, 3), (integ, "_lever_b", CK.CP_LEVER, 3),
+                                     (integ, "_J", CK.CP_IJ, 6), (integ, "_Fb", CK.CP_FB, 6)):
             _rebind(obj, name, cw[o + off:o + off + size])
+        # base_contact_into's integrator step: base_wrench_into by address, with the wrist's wrench or zeros
+        self._won = p._wrench_i is not None
+        cx[CK.CX_WON] = int(self._won)
+        self._tool_fid = integ._tool_fid
+        self._im, self._idata, self._iq = integ.model, integ.data, integ._q_pin  # _q_pin: a ws view (bind)
+        self._centroidal, self._placement = pin.computeCentroidalMap, pin.updateFramePlacement
+        cx[CK.CX_CFT], cx[CK.CX_CCL], cx[CK.CX_CPORT] = self._cols["ft"], self._cols["client"], self._cols["port"]
+        cx[CK.CX_LABSTEP] = jitted_address(FK.lab_step_into, (self._ws, self._ix, self._fx, d.qpos, d.qvel, d.ctrl,
+                                                              d.qfrc_bias, d.qfrc_passive, d.M, d.qfrc_applied, d.xpos,
+                                                              d.xmat, d.site_xpos))
+        self._bumper, self._has_ft, self._model = p.bumper, p.ft is not None, m
+        ws2, ix2, fx2 = self.w2.ws, self.w2.ix, self.fx2  # the combined kernels' callees, by address
+        cx[CK.CX_SENSEFN] = jitted_address(CK.contact_sense_into, (
+            ws2, ix2, fx2, cw, cx, d.qpos, d.qvel, d.sensordata, d.cfrc_ext, d.subtree_com, d.site_xpos, d.site_xmat,
+            d.xpos, d.xmat))
+        vx = np.zeros(6) if p.client is None else p.client.virtual._x
+        cx[CK.CX_CMDFN] = jitted_address(CK.client_command_into, (ws2, ix2, fx2, cx, vx, 0, d.qfrc_bias, d.ctrl),
+                                         returns="int64")
+        cx[CK.CX_RECFN] = jitted_address(CK.contact_record_into, (ws2, ix2, cw, cx, np.zeros(1), 0, 0, 0, vx, cw[:3],
+                                                                  cw[:3]))
+        self._energy_rule = p._port is not None and p._port.max_emulation_energy_J is not None
+        self._tool_zero = np.zeros(3)
+        w = cw[CK.CW_FT0 + CK.FT_OUTA:CK.CW_FT0 + CK.FT_OUTA + 6]
+        cx[CK.CX_BWRENCH] = jitted_address(FK.base_wrench_into, (
+            self._ws, self._ix, self._fx, np.zeros((6, integ.model.nv)), self._com0, w, w[:3], w[:3], w, w, True))
+        integ._wrench_step = self._won
+        p._state = integ.state
+        self._pc_react = p._pc_react
         cl = p.client
-        self._fast_advance = False
+        self._fast_advance = not p._pc_react  # no client: the joints only (base_contact_into), compiled
         if cl is None:
             self._vx = self._vp = self._energy = self._alpha = self._zeros6
             return
@@ -200,16 +236,10 @@ class ContactSide:
         cw[o + CK.CL_RBL:o + CK.CL_RBL + 9] = kr._R_base_lab.ravel()
         cw[o + CK.CL_PLB:o + CK.CL_PLB + 3] = kr._p_lab_base
         cw[o + CK.CL_CLOSED] = 1.0 if cl.gripper is not None and cl.gripper.closed else 0.0
-        load_kuka(self.w2, self.fx2, kr)
-        b = self.w2.block
-        for name, blk in (("q", FK.F_KQ), ("qd", FK.F_KQD), ("q_cmd", FK.F_KQC), ("flange_pos", FK.F_FLANGE),
-                          ("tau", FK.F_STAU), ("_integral", FK.F_SINT)):
-            view = b(blk)
-            view[:] = getattr(kr, name)
-            setattr(kr, name, view)
-        self._pend2 = b(FK.F_PEND)
-        self._period2 = kr.cmd.period
-        self._bias, self._ctrl = d.qfrc_bias, d.ctrl
+        # the client KUKA on the second workspace: its state, IK and flange target's fixed ends (kuka_workspace)
+        cx[CK.CX_RIGCMD] = bind_client_kuka(self.w2, self.fx2, kr, kr.T_base_lab * cl.T_lab_inertial,
+                                            cl.T_client_flange)
+        self._pend2 = self.w2.block(FK.F_PEND)
         self._vx, self._vp = cl.virtual._x, cl.virtual._p
         g = cl.gripper
         if g is not None:  # its condition in base_contact_into while open; Gripper.close stays readable
@@ -282,100 +312,103 @@ class ContactSide:
         """Before a controlled stop and at the run's end: what only the compiled side holds back into the
         readable objects (the client KUKA's command interface, the wrist's in_contact)."""
         p = self.plant
+        integ, k = p.integrator, self.cycle._k
+        if k > 0:  # one base_state a cycle (the readable step counts theirs)
+            integ._k = k
+            integ._has_momentum = self._sc[FK.S_HASH] != 0.0
+            if p.client is not None:
+                p.client._k = k
         if p.ft is not None:
             p.ft.in_contact = float(self.cw[CK.FT_INC])
         if p.client is not None:
             sync_kuka(self.w2, self.fx2, p.client.kuka, self.cycle._k)
 
-    def base_state(self, t_s: float) -> None:
-        """FacilityPlant.base_state on the compiled sensing, its integrator step compiled after
-        sample 0 (the state is the workspace's: ``bind``)."""
+    def base_state(self, t_s: float, k: int) -> None:
+        """FacilityPlant.base_state on the compiled sensing, then Pinocchio's (q, v) of the state
+        (facility_kernels.base_into): sample 0 is the readable one; later samples Pinocchio's centroidal map
+        and (with wrench feedback) the tool frame's placement, then base_contact_into (the integrator's step
+        and tool lever, the joints, the client's compiled advance), readable on their cycles only: the
+        port's first step or a port without the pair, the reaction impulse, Gripper.close. The integrator's
+        and the client's step counts are the cycle's (set here before a readable call, and in ``sync``)."""
         p = self.plant
         integ = p.integrator
-        if integ._k == 0:
+        if k == 0:
             p.base_state(self._meas, t_s)
             self._sc[FK.S_HASH] = float(integ._has_momentum)
+            FK.base_into(self._ws, self._ix, self._fx, self._A_unused, self._com0, False)
             return
-        # VirtualBaseIntegrator.step, k > 0, momentum form
-        q, qd = self._meas.q_rad, self._meas.qd_radps
-        A = pin.computeCentroidalMap(integ.model, integ.data, integ._q_pin)  # _q_pin[7:] = q: the sensing's
-        w = p._wrench_i
-        on = w is not None
-        integ._wrench_step = on
-        FK.base_wrench_into(self._ws, self._ix, self._fx, A, self._com0, w if on else self._zeros6,
-                            integ._lever_b, integ._tool_b, integ._J, integ._Fb, on)
-        integ._has_momentum = self._sc[FK.S_HASH] != 0.0
-        if on:
-            integ._tool_lever(q)
-        integ._k += 1
-        p._state = integ.state
+        # VirtualBaseIntegrator.step, k > 0, momentum form: Pinocchio's two calls, then compiled
+        im, idata = self._im, self._idata
+        A = self._centroidal(im, idata, self._iq)  # pin.computeCentroidalMap; _q_pin[7:] = q: the sensing's
+        tool = self._placement(im, idata, self._tool_fid).translation if self._won \
+            else self._tool_zero  # VirtualBaseIntegrator._tool_lever's Pinocchio call (the rest compiled)
         cl = p.client
         port = p._port
-        if cl is None or not self._fast_advance or cl._k == 0 or (p._pc_react and port._first):
-            # the state's joints (base_contact_into's head), then the rest of FacilityPlant.base_state readable
-            CK.base_contact_into(self._ws, self._ix, self.cw, self._cx_joints, self._vx, self._vp, self._site_xpos,
-                                 self._site_xmat, self._time)
+        fast = self._fast_advance and not (self._pc_react and port._first)
+        flags = CK.base_contact_into(self._ws, self._ix, self._fx, self.cw, self.cx, A, self._com0, tool, self._vx,
+                                     self._vp, self._site_xpos, self._site_xmat, self._time, fast)
+        if flags & 4:  # the rest of FacilityPlant.base_state readable
+            integ._k = k + 1
             if p._pc_react:
                 p._pair_points()
             if cl is not None:
+                cl._k = k
                 cl.advance(p.model, p.data)
                 self._closed_slot(cl)
                 if cl.gripper is not None and cl.gripper.closed:
                     self.cx[CK.CX_GRIP] = 0
             if p._pc_react:
+                integ._has_momentum = self._sc[FK.S_HASH] != 0.0
                 j = port.reaction_impulse(integ._com_i)
                 if j is not None:
                     integ.apply_impulse(j)
                     self._sc[FK.S_HASH] = float(integ._has_momentum)
-            return
-        flags = CK.base_contact_into(self._ws, self._ix, self.cw, self.cx, self._vx, self._vp, self._site_xpos,
-                                     self._site_xmat, self._time)
-        cl._k += 1
-        if flags & 2:  # the gripper closes: the readable Gripper.close freezes the weld (once)
-            cl.gripper.close(p.model, p.data, p.data.time)
-            self.cx[CK.CX_GRIP] = 0
-            self._closed_slot(cl)
-        if flags & 1:  # the servicer's half of the port controller's force pair (FacilityPlant.base_state)
-            integ.apply_impulse(port.reaction_impulse(integ._com_i))
-            self._sc[FK.S_HASH] = float(integ._has_momentum)
+        else:
+            if flags & 2:  # the gripper closes: the readable Gripper.close freezes the weld (once)
+                cl.gripper.close(p.model, p.data, p.data.time)
+                self.cx[CK.CX_GRIP] = 0
+                self._closed_slot(cl)
+            if flags & 1:  # the servicer's half of the port controller's force pair (FacilityPlant.base_state)
+                integ._k = k + 1
+                integ._has_momentum = self._sc[FK.S_HASH] != 0.0
+                integ.apply_impulse(port.reaction_impulse(integ._com_i))
+                self._sc[FK.S_HASH] = float(integ._has_momentum)
+        if flags:  # after the events (an impulse moves the base's twist): Pinocchio's (q, v) of the state
+            FK.base_into(self._ws, self._ix, self._fx, self._A_unused, self._com0, False)
 
     def _closed_slot(self, cl) -> None:
         g = cl.gripper
         if g is not None:  # gripper_closed, for contact_record_into
             self.cw[CK.CW_CL + CK.CL_CLOSED] = 1.0 if g.closed else 0.0
 
-    def command(self, k: int) -> None:
-        """FacilityPlant.command after the servicer's KUKA: the client KUKA (its IK at the period in Python,
-        the rest compiled: client_command_into), the energy rule. A SafetyStop is the cycle's ``refused``
-        (the servicer's servo still runs, as readable; the client's push and servo do not)."""
+    def command_record(self, k: int, row) -> None:
+        """``command`` and ``record_tail`` in one compiled call (contact_command_record_into: the client KUKA
+        unless the servicer's refused, then the contact columns); the refusal's SafetyStop, the readable energy
+        rule and the bumper's record here."""
+        code = CK.contact_command_record_into(self._ws2, self._ix2, self.fx2, self._fx, self.cw, self.cx, self._vx,
+                                              k, row)
         p = self.plant
         try:
-            cl = p.client
-            if cl is not None:
-                if k % self._period2 == 0:  # KukaRig.command's send cycle: the IK
-                    self._pend2[:] = cl.kuka.solve_command(cl._target())
-                    self.fx2[FK.X_PENDING] = 1
-                CK.client_command_into(self._ws2, self._ix2, self.fx2, k, self._bias, self._ctrl)
-            if p._port is not None and p._port.max_emulation_energy_J is not None and p._energy_rule_armed:
+            if code:  # the readable solve_command's SafetyStop (KukaRig.raise_for on the compiled IK's state)
+                p.client.kuka.raise_for(code, self._pend2.copy())
+                raise AssertionError(f"compiled client KUKA IK code {code} without a SafetyStop")
+            if self._energy_rule and p._energy_rule_armed and not self._fx[FK.X_REFUSED]:
                 p._energy_rule(k)
         except SafetyStop as exc:
             self.cycle.refused = exc
+        if self._bumper is not None:
+            a = self._cols["bumper"]
+            self._bumper.record(row[a:a + 7], p._R_il, p._p_il)
 
-    def record_tail(self, row) -> None:
-        """FacilityPlant.record_extra after its first 35 columns (contact_record_into; the bumper's here)."""
-        cols = self._cols
-        CK.contact_record_into(self._ws2, self._ix2, self.cw, self.cx, row, cols["ft"], cols["client"], cols["port"],
-                               self._vx, self._energy, self._alpha)
-        if cols["bumper"] >= 0:
-            p = self.plant
-            a = cols["bumper"]
-            p.bumper.record(row[a:a + 7], p._R_il, p._p_il)
-
-    def before_step(self) -> None:
-        """FacilityPlant.step's head: the bumper's wrench on the mockup, held over this step."""
-        if self.plant.bumper is not None:
-            self.plant.bumper.apply(self.plant.data)
-
+    def step_sense(self) -> None:
+        """``before_step``, the lab's step and ``sense_tail`` in one compiled call (contact_step_sense_into)
+        between the bumper's readable apply and its sample."""
+        b = self._bumper
+        if b is not None:
+            b.apply(self._d)
+        CK.contact_step_sense_into(self._ws, self._ix, self._fx, self._ws2, self._ix2, self.fx2, self.cw, self.cx,
+                                   self._sd, self._cfrc, self._subtree, self._site_xmat)
+        self._sense_events()
 
 def _rebind(obj, name: str, view: np.ndarray) -> None:
     """``obj.name``'s values into ``view`` (a slice of the contact side's cw), and ``obj.name`` = that view."""

@@ -14,12 +14,13 @@ readable one bit for bit (tests/test_compiled_facility_contact.py):
   flange (KukaRig.read), the flange F/T sensor, the mockup's pose in inertial axes
   (pose_chain_into). The wrist sensor's ``in_contact`` is the Python glue's (a loop over
   MuJoCo's contacts, only when there are any).
-* ``client_command_into`` (KukaRig.command's push, current and servo for the client KUKA):
-  the SAME command-interface kernels the servicer's KUKA runs (facility_kernels._push,
-  _current) and the same servo kernel (facility.kernels.servo_into), on a second facility
-  workspace (``ws2``, ``ix2``, ``fx2``: facility.compiled.layout.Workspace with the
-  facility's blocks, the client KUKA's numbers at the servicer's block ids). The IK at the
-  KUKA period stays a Python call (KukaRig.solve_command: Pinocchio's kinematics).
+* ``client_command_into`` (KukaRig.command for the client KUKA): at the KUKA period its
+  flange target (facility.client_robot.kernels.flange_target_rot_into: ClientSide._target's
+  Pinocchio SE3 products bit for bit) and the compiled IK the servicer's KUKA runs
+  (facility.kuka_ik.kernels.rig_command_into), then the SAME command-interface kernels
+  (facility_kernels._push, _current) and servo kernel (facility.kernels.servo_into), on a
+  second facility workspace (``ws2``, ``ix2``, ``fx2``: facility.compiled.layout.Workspace
+  with the facility's blocks, the client KUKA's numbers at the servicer's block ids).
 * ``contact_record_into`` (FacilityPlant.record_extra's tail): the FT_CHANNELS,
   CLIENT_FACILITY_CHANNELS and PORT_CHANNELS columns.
 
@@ -32,68 +33,39 @@ methods (the controlled stop, the summary) read the same state.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
 
-from facility.compiled.cfunc import call_void
-from facility.compiled.facility_kernels import (F_COUT, F_CVEL, F_FLANGE, F_KQ, F_KQC, F_KQD, F_PEND,
-                                                F_SBIAS, F_SCAL, F_SINT, F_SKD, F_SKI, F_SKP, F_SLIM, F_STAU,
-                                                S_KDT, X_KACT, X_KQ, X_KV, X_PENDING, X_FSITE, _current, _push)
+from facility.compiled.cfunc import call_jitted, call_jitted_i64, call_void, f64_ptr
+from facility.compiled.facility_kernels import (F_COMB, F_COUT, F_CVEL, F_FLANGE, F_IKDT, F_IKP, F_IKPREV,
+                                                F_IKSTAT, F_IKWARM, F_KQ, F_KQC, F_KQD, F_PEND, F_SBIAS, F_SCAL,
+                                                F_SINT, F_SKD, F_SKI, F_SKP, F_SLIM, F_STAU, F_TAP, F_TAR, F_TBP,
+                                                F_TBR, S_KDT, X_AAPP, X_ABIAS, X_ACTRL, X_APASS, X_AQM, X_AQPOS,
+                                                X_AQVEL, X_ASITE, X_AXMAT, X_AXPOS, X_FSITE, X_KACT, X_KQ, X_KV,
+                                                X_NBODY, X_NM, X_NQ, X_NSITE, X_NU, X_NV, X_PENDING, X_PERIOD,
+                                                X_REFUSED, _current, _push)
 from facility.client.virtual_kernels import step_into
-from facility.client_robot.kernels import flange_wrench_to_com_into
-from facility.compiled.kernels import B_BPOS, B_BQUAT, B_Q, B_QD, _v
+from facility.client_robot.kernels import flange_target_rot_into, flange_wrench_to_com_into
+from facility.compiled.kernels import B_BANG, B_BLIN, B_BPOS, B_BQUAT, B_BROT, B_Q, B_QD, B_QPIN, B_VPIN, _m, _v
+from controllers.kernels import load_servicer_state
+from facility.kuka_ik.kernels import P_SIZE
 from facility.passivity.pair import pair_port_step
 from facility.kernels import pose_chain_into, servo_into
 from facility.tool.ft_sensor import process_into
+from facility.compiled.facility_contact_layout import (  # noqa: F401 - the layout, re-exported as before
+    CL_CLOSED, CL_EYE, CL_LABPOS, CL_LABROT, CL_PIL, CL_PLB, CL_RBL, CL_RIL, CL_SIZE, CL_TMP, CL_ZERO, CP_ALPHA,
+    CP_AUX, CP_DPEND, CP_E, CP_FB, CP_FORCE, CP_FPREV, CP_GPAR, CP_GV1, CP_GV2, CP_IJ, CP_IMP, CP_INVI, CP_LEVER,
+    CP_PEAKS, CP_PIL, CP_POINT, CP_PSCOM, CP_PSNOW, CP_PSPREV, CP_PTL, CP_PTV, CP_QDPREV, CP_QLABNOW, CP_QPREV,
+    CP_RBPREV, CP_RI, CP_RIS, CP_SCAL, CP_SIZE, CP_SQ, CP_SQD, CP_TOOLB, CP_VC, CP_WCOM, CP_Z6, CW_CL, CW_CP, CW_FT0,
+    CW_FT1, CW_SIZE, CX_ACC, CX_ACTIVE, CX_BWRENCH, CX_CBODY, CX_CCL, CX_CFT, CX_CLIENT, CX_CORIGIN, CX_CPORT,
+    CX_CMDFN, CX_RECFN, CX_SENSEFN,
+    CX_DADDR, CX_FT, CX_GBYDIST, CX_GBYTIME, CX_GRIP, CX_GS1, CX_GS2, CX_INFLIGHT, CX_LABSTEP, CX_MADDR, CX_MAT2QUAT,
+    CX_OBJVEL, CX_PORT, CX_RIGCMD, CX_ROTVEC, CX_SITEOBJ, CX_SIZE, CX_TOOLSITE, CX_VEL, CX_VMODE, CX_WON, CX_WRIST,
+    FT_ACC, FT_COM, FT_COMP, FT_INC, FT_INER, FT_MASS, FT_OUTA, FT_RA, FT_RAW, FT_SCR, FT_SIZE, FT_SLOTS, FT_TRUTH,
+    FT_VEL, SC_AMAX, SC_DT, SC_FFLOOR, SC_H, SC_MASS, SC_VDT, SC_VFLOOR)
 
-__all__ = ["contact_sense_into", "client_command_into", "contact_record_into", "base_contact_into", "probe_in_contact", "CX_SIZE", "CW_SIZE",
+__all__ = ["contact_sense_into", "client_command_into", "contact_record_into", "base_contact_into", "probe_in_contact",
+           "contact_command_record_into", "contact_step_sense_into", "CX_SIZE", "CW_SIZE",
            "FT_SIZE", "CL_SIZE"]
-
-# cx slots: flags, MuJoCo's addresses, the client KUKA's flange frame, then per F/T sensor s (0 the wrist,
-# 1 the client's flange) FT_SLOTS slots from CX_FT + FT_SLOTS * s: site, body, root body, force and torque
-# sensordata addresses, want the wrench in axes a (the wrist with wrench feedback)
-(CX_WRIST, CX_CLIENT, CX_SITEOBJ, CX_ACC, CX_VEL, CX_MADDR, CX_DADDR, CX_MAT2QUAT, CX_CBODY, CX_CORIGIN,
- CX_PORT, CX_ROTVEC, CX_TOOLSITE, CX_ACTIVE, CX_INFLIGHT, CX_VMODE, CX_GRIP, CX_GBYTIME, CX_GBYDIST, CX_GS1, CX_GS2,
- CX_OBJVEL, CX_FT) = range(23)
-# CX_PORT: 1 with the two-body port (ClientPort.bind_pair), 0 without a port; CX_ROTVEC: mju_rotVecQuat's
-# address; CX_TOOLSITE: the LWR's tool site; CX_ACTIVE, CX_INFLIGHT: the port's controller flags;
-# CX_VMODE: the virtual client's integrator (facility.client.virtual_kernels); CX_GRIP: 1 while a gripper is
-# open (its condition is evaluated), CX_GBYTIME / CX_GBYDIST: its conditions, CX_GS1 / CX_GS2: its sites;
-# CX_OBJVEL: mj_objectVelocity's address
-FT_SLOTS = 6
-CX_SIZE = CX_FT + 2 * FT_SLOTS
-
-# One F/T sensor's block of cw (offsets in it): raw, compensated, truth, the sensor frame's acceleration
-# and velocity (mj_object*: [angular; linear], local axes), the load's COM, inertia (3x3), mass, a scratch
-# wrench, R_a_world (3x3), the wrench in axes a, in_contact
-(FT_RAW, FT_COMP, FT_TRUTH, FT_ACC, FT_VEL, FT_COM, FT_INER, FT_MASS, FT_SCR, FT_RA, FT_OUTA,
- FT_INC) = (0, 6, 12, 18, 24, 30, 33, 42, 43, 49, 58, 64)
-FT_SIZE = 65
-# The client's block (after the two sensors'): T_inertial_lab (R 3x3, p), the mockup's pose chain's identity
-# mount (eye, zero), the mockup's pose in inertial axes (lab_pos, lab_rot), the client KUKA's base (R_base_lab,
-# p_lab_base), a scratch 3-vector, gripper_closed (1.0/0.0)
-(CL_RIL, CL_PIL, CL_EYE, CL_ZERO, CL_LABPOS, CL_LABROT, CL_RBL, CL_PLB, CL_TMP, CL_CLOSED) = (
-    0, 9, 12, 21, 24, 27, 36, 45, 48, 51)
-CL_SIZE = 52
-# The virtual base's tail and the client's advance (after the client's block): the integrator state's joints
-# (state q, qd; the previous sample's q, qd), the two-body port (facility.passivity.port.ClientPort: the
-# observer's E, alpha, u; p_s_prev, r_b_prev, F_prev, d_pending, peaks, v_c, aux, point, the points now
-# (p_s, q_lab), 1 / the client's body inertia), the plant's tool points (virtual, lab), T_inertial_lab's p,
-# the client's wrench about its COM, its contact impulse, R_is, r_i, p_s_com, scalars (SC_*)
-(CP_SQ, CP_SQD, CP_QPREV, CP_QDPREV, CP_E, CP_ALPHA, CP_FORCE, CP_PSPREV, CP_RBPREV, CP_FPREV, CP_DPEND, CP_PEAKS,
- CP_VC, CP_AUX, CP_POINT, CP_PSNOW, CP_QLABNOW, CP_INVI, CP_PTV, CP_PTL, CP_PIL, CP_WCOM, CP_IMP, CP_RIS, CP_RI,
- CP_PSCOM, CP_SCAL) = (0, 7, 14, 21, 28, 31, 34, 37, 40, 43, 46, 49, 51, 54, 64, 67, 70, 73, 76, 79, 82, 85, 91, 94,
-                       103, 106, 109)
-CP_TOOLB = 116  # the integrator's tool point in the base frame (VirtualBaseIntegrator._tool_b) (3,)
-# the gripper (facility.client.capture.Gripper): close_at_t_s, max_distance_m, max_speed_mps, after_t_s,
-# the two sites' velocities (mj_objectVelocity, world axes)
-CP_GPAR, CP_GV1, CP_GV2 = 119, 123, 129
-CP_SIZE = 135
-# CP_SCAL: the port's h [s], alpha_max [N s/m], v_floor [m/s], f_floor [N]; the virtual client's mass [kg],
-# the client side's dt [s] (ClientSide.dt_s), the virtual client's step [s] (VirtualClient.dt_s)
-SC_H, SC_AMAX, SC_VFLOOR, SC_FFLOOR, SC_MASS, SC_DT, SC_VDT = range(7)
-CW_FT0, CW_FT1, CW_CL = 0, FT_SIZE, 2 * FT_SIZE
-CW_CP = 2 * FT_SIZE + CL_SIZE
-CW_SIZE = CW_CP + CP_SIZE
 
 
 @njit(cache=True)
@@ -154,9 +126,28 @@ def contact_sense_into(ws2, ix2, fx2, cw, cx, qpos, qvel, sensordata, cfrc_ext, 
 
 
 @njit(cache=True)
-def client_command_into(ws2, ix2, fx2, k, qfrc_bias, ctrl):
-    """KukaRig.command of the client KUKA at cycle k after its IK (fx2[X_PENDING]: a command solved this
-    cycle, in F_PEND): the command interface's push and current, then the joint servo (KukaRig._servo)."""
+def client_command_into(ws2, ix2, fx2, cx, vx, k, qfrc_bias, ctrl):
+    """KukaRig.command of the client KUKA at cycle k: on a send cycle (k % period == 0) its flange target
+    from the virtual client's pose (``vx``: its state, facility.client.virtual_kernels' layout) through
+    ws2's fixed transforms F_TAR/F_TAP (T_base2_lab T_lab_inertial) and F_TBR/F_TBP (T_client_flange)
+    (flange_target_rot_into: ClientSide._target's SE3 products bit for bit), the compiled IK and speed check
+    (facility.kuka_ik.kernels.rig_command_into, KukaRig.solve_command's steps, called by its address
+    cx[CX_RIGCMD]) into the pending command; then the command
+    interface's push and current and the joint servo (KukaRig._servo).
+
+    Returns 0, or the IK's code (facility.kuka_ik.kernels) with fx2[X_REFUSED] set: the readable
+    solve_command raises there, before the push and the servo (the caller raises its SafetyStop)."""
+    if k % fx2[X_PERIOD] == 0:
+        R, p = np.empty((3, 3)), np.empty(3)
+        flange_target_rot_into(_m(ws2, ix2, F_TAR, 3, 3), _v(ws2, ix2, F_TAP, 3), vx[0:3], vx[16:25].reshape((3, 3)),
+                               _m(ws2, ix2, F_TBR, 3, 3), _v(ws2, ix2, F_TBP, 3), R, p)
+        code = call_jitted_i64(cx[CX_RIGCMD], (_v(ws2, ix2, F_IKP, P_SIZE), R, p, _v(ws2, ix2, F_IKWARM, 6),
+                                               _v(ws2, ix2, F_IKPREV, 6), _v(ws2, ix2, F_IKDT, 1)[0],
+                                               _v(ws2, ix2, F_PEND, 6), _v(ws2, ix2, F_IKSTAT, 4)))
+        if code != 0:
+            fx2[X_REFUSED] = 1
+            return code
+        fx2[X_PENDING] = 1
     if fx2[X_PENDING]:
         _push(ws2, ix2, fx2, k, _v(ws2, ix2, F_PEND, 6))
         fx2[X_PENDING] = 0
@@ -172,6 +163,43 @@ def client_command_into(ws2, ix2, fx2, k, qfrc_bias, ctrl):
                _v(ws2, ix2, F_SLIM, 6), ktau)
     for i in range(6):
         ctrl[fx2[oa + i]] = ktau[i]
+    return 0
+
+
+@njit(cache=True)
+def contact_command_record_into(ws2, ix2, fx2, fx, cw, cx, vx, k, row):
+    """FacilityPlant.command's client part and record_extra's contact columns in one call: with a client and
+    unless the servicer's KUKA refused this cycle (fx[X_REFUSED]: the readable command raised before it),
+    client_command_into on the lab's qfrc_bias and ctrl (viewed from fx's addresses); then
+    contact_record_into (both by their addresses cx[CX_CMDFN], cx[CX_RECFN]) at the columns cx[CX_CFT],
+    cx[CX_CCL], cx[CX_CPORT], the port's energy and damping
+    from cw. Returns client_command_into's code (0, or the client IK's refusal)."""
+    code = 0
+    if cx[CX_CLIENT] and not fx[X_REFUSED]:
+        code = call_jitted_i64(cx[CX_CMDFN], (ws2, ix2, fx2, cx, vx, k, carray(f64_ptr(fx[X_ABIAS]), fx[X_NV]),
+                                              carray(f64_ptr(fx[X_ACTRL]), fx[X_NU])))  # client_command_into
+    o = CW_CP
+    call_jitted(cx[CX_RECFN], (ws2, ix2, cw, cx, row, cx[CX_CFT], cx[CX_CCL], cx[CX_CPORT], vx,
+                               cw[o + CP_E:o + CP_E + 3], cw[o + CP_ALPHA:o + CP_ALPHA + 3]))  # contact_record_into
+    return code
+
+
+@njit(cache=True)
+def contact_step_sense_into(ws, ix, fx, ws2, ix2, fx2, cw, cx, sensordata, cfrc_ext, subtree_com, site_xmat):
+    """FacilityPlant.step after the bumper's wrench and the next cycle's sensing: facility_kernels.lab_step_into
+    (the friction, mj_step, the servicer's sensing; by its address cx[CX_LABSTEP], on MjData's buffers viewed
+    from fx's addresses), then contact_sense_into (by its address cx[CX_SENSEFN]: the F/T sensors, the client
+    KUKA, the mockup's pose)."""
+    nv, nb, ns = fx[X_NV], fx[X_NBODY], fx[X_NSITE]
+    qpos, qvel = carray(f64_ptr(fx[X_AQPOS]), fx[X_NQ]), carray(f64_ptr(fx[X_AQVEL]), nv)
+    xpos, xmat = carray(f64_ptr(fx[X_AXPOS]), (nb, 3)), carray(f64_ptr(fx[X_AXMAT]), (nb, 9))
+    site_xpos = carray(f64_ptr(fx[X_ASITE]), (ns, 3))
+    call_jitted(cx[CX_LABSTEP], (ws, ix, fx, qpos, qvel, carray(f64_ptr(fx[X_ACTRL]), fx[X_NU]),
+                                 carray(f64_ptr(fx[X_ABIAS]), nv), carray(f64_ptr(fx[X_APASS]), nv),
+                                 carray(f64_ptr(fx[X_AQM]), fx[X_NM]), carray(f64_ptr(fx[X_AAPP]), nv), xpos, xmat,
+                                 site_xpos))
+    call_jitted(cx[CX_SENSEFN], (ws2, ix2, fx2, cw, cx, qpos, qvel, sensordata, cfrc_ext, subtree_com, site_xpos,
+                                 site_xmat, xpos, xmat))  # contact_sense_into
 
 
 @njit(cache=True)
@@ -215,18 +243,52 @@ def contact_record_into(ws2, ix2, cw, cx, row, c_ft, c_client, c_port, vx, energ
 
 
 @njit(cache=True)
-def base_contact_into(ws, ix, cw, cx, vx, vp, site_xpos, site_xmat, time_v):
-    """FacilityPlant.base_state after the integrator's compiled step and its tool lever (k > 0, the
-    readable ``_tool_lever`` already ran): the rest of VirtualBaseIntegrator.step (the state's joints),
-    with a client the two-body port's points (FacilityPlant._pair_points) and ClientSide.advance without
-    its gripper: the flange wrench at the client COM (flange_wrench_to_com_into), the port's step
+def base_contact_into(ws, ix, fx, cw, cx, A, com0, tool_p, vx, vp, site_xpos, site_xmat, time_v, fast):
+    """FacilityPlant.base_state at a sample k > 0 after Pinocchio's two calls (``A``: the centroidal map
+    at this sample's joints, ``com0`` its COM in the base frame; ``tool_p``: the integrator's tool frame's
+    updateFramePlacement translation, base frame, with wrench feedback): the integrator's compiled step
+    (facility_kernels.base_wrench_into, called by its address cx[CX_BWRENCH], the wrist's compensated
+    wrench or zeros), its tool lever (VirtualBaseIntegrator._tool_lever: tool_b = tool_p, lever_b = tool_b -
+    com_b), the rest of VirtualBaseIntegrator.step (the state's joints); then, when ``fast`` and with a
+    client, the two-body port's points (FacilityPlant._pair_points) and ClientSide.advance without its
+    gripper: the flange wrench at the client COM (flange_wrench_to_com_into), the port's step
     (pair_port_step), the virtual client's step (step_into; ``vx``, ``vp``: its state and parameters).
-
     Then the open gripper's condition (Gripper.update without its ``close``; ``time_v``: mjData.time).
+    Last, when nothing readable follows (no flag), Pinocchio's (q, v) of the state (facility_kernels.base_into
+    without its advance: load_servicer_state).
 
     Returns a sum of flags: 1 when the port's controller force is not zero (the servicer's half of the
     pair is then the readable ``reaction_impulse`` + ``apply_impulse``), 2 when the gripper is due to
-    close (the readable ``Gripper.close`` then freezes the weld)."""
+    close (the readable ``Gripper.close`` then freezes the weld), 4 when not ``fast`` (the caller runs the
+    rest of base_state readable); with a flag the caller loads the state (base_into) after its events."""
+    o = CW_CP
+    won = cx[CX_WON] != 0
+    wrench = cw[CW_FT0 + FT_OUTA:CW_FT0 + FT_OUTA + 6] if won else cw[o + CP_Z6:o + CP_Z6 + 6]
+    lever_b, tool_b = cw[o + CP_LEVER:o + CP_LEVER + 3], cw[o + CP_TOOLB:o + CP_TOOLB + 3]
+    call_jitted(cx[CX_BWRENCH], (ws, ix, fx, A, com0, wrench, lever_b, tool_b, cw[o + CP_IJ:o + CP_IJ + 6],
+                                 cw[o + CP_FB:o + CP_FB + 6], won))
+    if won:  # VirtualBaseIntegrator._tool_lever (momentum form: this sample's COM, com_b)
+        com_b = _v(ws, ix, F_COMB, 3)
+        for i in range(3):
+            tool_b[i] = tool_p[i]
+        for i in range(3):
+            lever_b[i] = tool_b[i] - com_b[i]
+    flags = 0 if fast else 4
+    if fast:
+        flags = _contact_advance(ws, ix, cw, cx, vx, vp, site_xpos, site_xmat, time_v)
+    else:
+        _joints(ws, ix, cw)
+    if flags == 0:
+        n = 7
+        load_servicer_state(_v(ws, ix, B_BPOS, 3), _v(ws, ix, B_BQUAT, 4), _v(ws, ix, B_BLIN, 3),
+                            _v(ws, ix, B_BANG, 3), _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n), _v(ws, ix, B_QPIN, 7 + n),
+                            _v(ws, ix, B_VPIN, 6 + n), _m(ws, ix, B_BROT, 3, 3))
+    return flags
+
+
+@njit(cache=True)
+def _joints(ws, ix, cw):
+    """The rest of VirtualBaseIntegrator.step: the state's joints and the previous sample's (q, qd)."""
     n = 7
     o = CW_CP
     q, qd = _v(ws, ix, B_Q, n), _v(ws, ix, B_QD, n)
@@ -235,6 +297,13 @@ def base_contact_into(ws, ix, cw, cx, vx, vp, site_xpos, site_xmat, time_v):
         cw[o + CP_SQD + i] = qd[i]
         cw[o + CP_QPREV + i] = q[i]
         cw[o + CP_QDPREV + i] = qd[i]
+
+
+@njit(cache=True)
+def _contact_advance(ws, ix, cw, cx, vx, vp, site_xpos, site_xmat, time_v):
+    """base_contact_into's joints, port points, ClientSide.advance and gripper condition (its flags 1, 2)."""
+    _joints(ws, ix, cw)
+    o = CW_CP
     if not cx[CX_CLIENT]:
         return 0
     pair = cx[CX_PORT] != 0
