@@ -33,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from facility.passivity.in_flight import StiffnessEstimate, in_flight_work_J
 from facility.passivity.observer import F_FLOOR_N, DelayPassivity, delay_pc_step, port_peaks as _peaks
 from facility.passivity.pair import pair_port_step
 from facility.passivity.pair_normal import pair_port_step_normal, pair_port_step_velocity
@@ -95,8 +96,14 @@ class ClientPort:
 
     def __init__(self, mass_kg: float, dt_s: float, active: bool, alpha_max: float, v_floor_mps: float,
                  max_emulation_energy_J: float | None, reserve_in_flight: bool = False, in_flight: str = "none",
-                 f_floor_N: float = F_FLOOR_N, axes: str = "inertial") -> None:
+                 f_floor_N: float = F_FLOOR_N, axes: str = "inertial", rule_in_flight: str = "first_order") -> None:
         self.h = float(dt_s)
+        if rule_in_flight not in ("first_order", "second_order"):
+            raise ValueError(f"ClientPort: rule_in_flight must be first_order or second_order, got {rule_in_flight!r}")
+        # the energy rule's second-order estimate (in_flight.py): k from the force's rate over the rendered
+        # motion's, the least rendered step the KUKA resolves (v_floor over a step); None: first order
+        self.stiffness = (StiffnessEstimate(float(v_floor_mps) * self.h, float(f_floor_N))
+                          if rule_in_flight == "second_order" else None)
         kernels = {"inertial": pair_port_step, "normal": pair_port_step_normal, "velocity": pair_port_step_velocity}
         if axes not in kernels:
             raise ValueError(f"ClientPort: axes must be one of {sorted(kernels)}, got {axes!r}")
@@ -123,6 +130,11 @@ class ClientPort:
     def bind_pair(self, virtual, lab_pos_m: np.ndarray, lab_rot: np.ndarray) -> None:
         """Make this a port between the two virtual bodies: ``step_pair`` reads the virtual
         client and the mockup's sensed pose (arrays updated in place by the client side)."""
+        if self.stiffness is not None:
+            from facility.errors import ModelError
+
+            raise ModelError("facility.passivity.rule_in_flight: second_order needs a port against a bumper "
+                             "(client.bumper); this contact is between the servicer's tool and the client")
         self.pair = (virtual, lab_pos_m, lab_rot, 1.0 / np.asarray(virtual.inertia_kgm2, float))
         self._p_s_prev = np.zeros(3)
         self._r_b_prev = np.zeros(3)
@@ -140,6 +152,8 @@ class ClientPort:
 
     def reset(self) -> None:
         self.pc.reset()
+        if self.stiffness is not None:
+            self.stiffness.reset()
         self.peaks[:] = 0.0
         self._F_prev[:] = 0.0
         self._p_prev = None
@@ -271,8 +285,15 @@ class ClientPort:
         the force F, bring F . d into E whatever is done now (first order; on a linear spring exactly
         F . d - k |d|^2 / 2). So E + F . d is what E will be once the loop has rendered what it was
         told. F is this step's measured force (before the controller's), d this step's pending
-        displacement (``d_pending``); F is 0 outside contact, where this is -E."""
+        displacement (``d_pending``); F is 0 outside contact, where this is -E. The first order is a lower
+        bound of the created energy for any unilateral spring (facility/passivity/in_flight.py); with
+        ``rule_in_flight="second_order"`` W = F . d - k (n . d)^2 / 2 (in_flight_work_J), k estimated from
+        this step's force and rendered position against the last's: call it once a cycle (the rule does)."""
         F, d = self._F_prev, self.d_pending
+        if self.stiffness is not None:  # rule_in_flight: second_order (in_flight.py)
+            if self._p_prev is None:
+                return -self.energy_J
+            return -(self.energy_J + in_flight_work_J(F, d, self.stiffness.update(F, self._p_prev)))
         return -(self.energy_J + float(F[0] * d[0] + F[1] * d[1] + F[2] * d[2]))
 
     def violation(self) -> float | None:
@@ -297,7 +318,8 @@ def make_client_port(cfg, mass_kg: float, dt_s: float) -> ClientPort | None:
     if cfg is None or not (cfg.observe or cfg.delay):
         return None
     return ClientPort(mass_kg, dt_s, cfg.delay, cfg.alpha_max_Ns_per_m, cfg.v_floor_mps, cfg.max_emulation_energy_J,
-                      in_flight=cfg.in_flight if cfg.delay else "none", f_floor_N=cfg.f_floor_N, axes=cfg.port_axes)
+                      in_flight=cfg.in_flight if cfg.delay else "none", f_floor_N=cfg.f_floor_N, axes=cfg.port_axes,
+                      rule_in_flight=cfg.rule_in_flight)
 
 
 def warm_up() -> None:
