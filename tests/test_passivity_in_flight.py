@@ -166,3 +166,11 @@ def test_stable_48ms_stiff_bounce_runs_through_the_default_rule_and_the_unstable
     off2, _ = _run(tmp_path / "off2", **{"facility.passivity.rule_in_flight": "second_order"})
     assert off2["status"] == "safety_stop" and off2["safety_stop"]["rule"] == "emulation_energy"
     assert off2["safety_stop"]["t_s"] < stop["t_s"]
+
+
+def test_second_order_rule_on_a_two_body_contact_is_a_scenario_error():
+    from facility.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match="rule_in_flight: second_order needs a port against a bumper"):
+        load_scenario(SCENARIO_DIR / "contact_push_hil.yaml", {"facility.passivity.rule_in_flight": "second_order"})
+    load_scenario(SCENARIO_DIR / "bounce_1d_hil.yaml", {"facility.passivity.rule_in_flight": "second_order"})

@@ -196,6 +196,15 @@ class Scenario(Strict):
             raise ValueError("wrench_feedback: true needs the wrist F/T sensor (arm.tool with ft_sensor: true)")
         return v
 
+    @field_validator("facility")
+    @classmethod
+    def _second_order_rule_needs_a_bumper(cls, v, info):  # issue 13 (facility/passivity/in_flight.py)
+        pas, client = getattr(v, "passivity", None), info.data.get("client")
+        if pas is not None and pas.rule_in_flight == "second_order" and (client is None or client.bumper is None):
+            raise ValueError("passivity.rule_in_flight: second_order needs a port against a bumper (client.bumper): "
+                             "the two-body port has no rendered contact point to estimate the stiffness from")
+        return v
+
     @property
     def wrench_feedback(self) -> bool:
         """Whether the facility's virtual base integrates the measured wrist wrench."""
