@@ -174,3 +174,17 @@ def test_second_order_rule_on_a_two_body_contact_is_a_scenario_error():
     with pytest.raises(ScenarioError, match="rule_in_flight: second_order needs a port against a bumper"):
         load_scenario(SCENARIO_DIR / "contact_push_hil.yaml", {"facility.passivity.rule_in_flight": "second_order"})
     load_scenario(SCENARIO_DIR / "bounce_1d_hil.yaml", {"facility.passivity.rule_in_flight": "second_order"})
+
+
+@pytest.mark.parametrize("k,N", [(1e4, 12), (1e4, 24), (1e5, 8)])
+def test_reserve_at_the_dampers_limit_keeps_the_port_energy_above_minus_1mJ(k, N):
+    """Issue 13's E >= -1e-3 J at longer delays (docs/passivity.md 2c): on the ideal loop the reserve's
+    residual is the cap's, not the delay's: with alpha_max at the damper's own limit m / h (2e5 N s/m)
+    the reserve keeps E above -1 mJ where the default cap (8944 N s/m) lets it fall below, and the bounce
+    still leaves at the truth's e (1) within 0.5 %."""
+    from facility.passivity.loop import simulate_bounce
+
+    capped = simulate_bounce(M, k, 0.0, V0, H, N, compensate=True, in_flight="reserve")
+    limit = simulate_bounce(M, k, 0.0, V0, H, N, compensate=True, in_flight="reserve", alpha_max=M / H)
+    assert capped.port_energy_min_J < -1e-3 < limit.port_energy_min_J
+    assert abs(limit.restitution - 1.0) < 5e-3

@@ -53,7 +53,7 @@ def bounce_loop(m, k, c, v0, h, N, n_steps, compensate, alpha_max, v_floor, out,
     """The loop of the module docstring; ``out`` (8, n_steps) gets rows F, u, alpha, E, x_v, v_v,
     W_commanded, W_rendered. Returns the number of steps run (it stops once the body has left).
     ``in_flight`` 2 (net): E is driven to -F d, d = x_v + h v_c - x_r the displacement commanded and
-    not rendered yet (facility.passivity.port); 0: to 0."""
+    not rendered yet (facility.passivity.port); 1 (reserve): to max(-F d, 0); 0: to 0."""
     x = np.zeros(n_steps + 1)
     v = np.zeros(n_steps + 1)
     x[0] = 0.0
@@ -84,7 +84,9 @@ def bounce_loop(m, k, c, v0, h, N, n_steps, compensate, alpha_max, v_floor, out,
         vr_now = (x1 - x0) / h if N >= 1 else vc[0]
         vr[0] = 0.5 * (F + F_prev) * vr_prev  # P_r of the interval just rendered
         Fa[0] = F
-        shift = -F * (x[i] + h * vc[0] - x0) if in_flight == 2 else 0.0
+        shift = -F * (x[i] + h * vc[0] - x0) if in_flight != 0 else 0.0
+        if in_flight == 1 and shift < 0.0:  # reserve: only the energy owed to the environment
+            shift = 0.0
         E[0] -= shift
         delay_pc_step(E, al, u, Fa, vc, vr, h / (2.0 * m), h, alpha_max, v_floor, compensate)
         E[0] += shift
@@ -123,8 +125,9 @@ def simulate_bounce(m: float, k: float, c: float, v0_mps: float, dt_s: float, de
         m: body mass [kg]. k: bumper stiffness [N/m]. c: bumper damping [N s/m].
         v0_mps: approach speed [m/s] (> 0). dt_s: step h [s]. delay_steps: N.
         compensate: the delay's passivity controller on. alpha_max, v_floor_mps: its limits.
-        in_flight: "none" (E driven to 0, the textbook controller) or "net" (to -F d: only the net
-            energy the loop creates is dissipated; docs/passivity.md section 2b).
+        in_flight: "none" (E driven to 0, the textbook controller), "reserve" (to max(-F d, 0): the energy
+            owed to the environment paid early) or "net" (to -F d: only the net energy the loop creates is
+            dissipated; docs/passivity.md section 2b).
         max_time_s: give up after this long (default 20 contact periods).
     """
     if not (m > 0 and k > 0 and c >= 0 and v0_mps > 0 and dt_s > 0 and delay_steps >= 0):
@@ -133,7 +136,7 @@ def simulate_bounce(m: float, k: float, c: float, v0_mps: float, dt_s: float, de
     n = int(np.ceil((max_time_s or 20.0 * T + 4 * delay_steps * dt_s) / dt_s))
     out = np.zeros((8, n))
     steps = bounce_loop(m, k, c, v0_mps, dt_s, int(delay_steps), n, 1 if compensate else 0, alpha_max, v_floor_mps,
-                        out, {"none": 0, "net": 2}[in_flight])
+                        out, {"none": 0, "reserve": 1, "net": 2}[in_flight])
     o = out[:, :steps]
     left = steps < n
     e = float(-o[5, -1] / v0_mps) if left else float("nan")
