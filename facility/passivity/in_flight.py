@@ -38,10 +38,10 @@ K = k n n^T, so dF . dx = -k (n . dx)^2 and |dF|^2 = k^2 (n . dx)^2:
     k_est = |dF|^2 / (-dF . dx)
 
 exact for such a spring whatever the direction of motion (the tangential part loads nothing). It is
-taken only while both samples are in contact (|F| at least the port's f_floor_N), the step rendered at least ``dx_floor_m`` (below, the
-KUKA's motion is not resolved: the port's v_floor over a step) and -dF . dx > 0 (the force grew as the
-mockup went in, or fell as it came out); otherwise the last estimate of the contact stands (0 before
-the first: W2 = W1 then). A bumper damper (c d') adds c (d dp') to dF: k_est is then off by the
+taken only while both samples are in contact (|F| at least the port's f_floor_N), the step rendered
+at least ``dx_floor_m`` (below, the KUKA's motion is not resolved: the port's v_floor over a step) and
+-dF . dx > 0 (the force grew as the mockup went in, or fell as it came out); otherwise the last
+estimate of the contact stands (0 before the first: W2 = W1 then). A bumper damper (c d') adds c (d dp') to dF: k_est is then off by the
 damper's share of the force's rate; the map's facility bounce has c = 0.
 """
 
@@ -50,8 +50,44 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
-__all__ = ["in_flight_work_J", "StiffnessEstimate"]
+__all__ = ["in_flight_work_J", "StiffnessEstimate", "work_kernel", "stiffness_update", "warm_up"]
+
+
+@njit(cache=True)
+def work_kernel(F, d, k):
+    """``in_flight_work_J``'s arithmetic, compiled (the rule calls it once a cycle)."""
+    f2 = F[0] * F[0] + F[1] * F[1] + F[2] * F[2]
+    fd = F[0] * d[0] + F[1] * d[1] + F[2] * d[2]
+    if f2 == 0.0 or k <= 0.0:
+        return fd
+    f = math.sqrt(f2)
+    nd = fd / f  # n . d, n = F / |F| (out of the contact)
+    if k * nd > f:  # the contact opens within d: it gives back what it holds
+        return f2 / (2.0 * k)
+    return fd - 0.5 * k * nd * nd
+
+
+@njit(cache=True)
+def stiffness_update(st, F, x, dx_floor2, f_floor2):
+    """``StiffnessEstimate.update`` compiled; ``st`` (8,): [k_est, F_last (3), x_last (3), have]."""
+    f2 = F[0] * F[0] + F[1] * F[1] + F[2] * F[2]
+    if f2 == 0.0 or f2 < f_floor2:
+        st[0] = 0.0  # out of contact: a new contact estimates anew
+        st[7] = 0.0
+        return 0.0
+    if st[7] != 0.0:
+        df0, df1, df2 = F[0] - st[1], F[1] - st[2], F[2] - st[3]
+        dx0, dx1, dx2 = x[0] - st[4], x[1] - st[5], x[2] - st[6]
+        den = -(df0 * dx0 + df1 * dx1 + df2 * dx2)
+        if den > 0.0 and dx0 * dx0 + dx1 * dx1 + dx2 * dx2 >= dx_floor2:
+            st[0] = (df0 * df0 + df1 * df1 + df2 * df2) / den
+    for i in range(3):
+        st[1 + i] = F[i]
+        st[4 + i] = x[i]
+    st[7] = 1.0
+    return st[0]
 
 
 def in_flight_work_J(F_N: np.ndarray, d_m: np.ndarray, k_N_per_m: float) -> float:
@@ -62,15 +98,7 @@ def in_flight_work_J(F_N: np.ndarray, d_m: np.ndarray, k_N_per_m: float) -> floa
         d_m: the displacement commanded and not yet rendered, x_c - x_r, inertial (3,) [m].
         k_N_per_m: the contact's stiffness along F (>= 0; 0: the first order, F . d).
     """
-    f2 = float(F_N[0] * F_N[0] + F_N[1] * F_N[1] + F_N[2] * F_N[2])
-    fd = float(F_N[0] * d_m[0] + F_N[1] * d_m[1] + F_N[2] * d_m[2])
-    if f2 == 0.0 or k_N_per_m <= 0.0:
-        return fd
-    f = math.sqrt(f2)
-    nd = fd / f  # n . d, n = F / |F| (out of the contact)
-    if k_N_per_m * nd > f:  # the contact opens within d: it gives back what it holds
-        return f2 / (2.0 * k_N_per_m)
-    return fd - 0.5 * k_N_per_m * nd * nd
+    return float(work_kernel(np.asarray(F_N, dtype=float), np.asarray(d_m, dtype=float), float(k_N_per_m)))
 
 
 class StiffnessEstimate:
@@ -85,31 +113,25 @@ class StiffnessEstimate:
     def __init__(self, dx_floor_m: float, f_floor_N: float) -> None:
         if not (dx_floor_m >= 0.0 and f_floor_N >= 0.0):
             raise ValueError(f"StiffnessEstimate: need dx_floor_m, f_floor_N >= 0, got {dx_floor_m}, {f_floor_N}")
-        self.dx_floor_m = float(dx_floor_m)
+        self.dx_floor2 = float(dx_floor_m) ** 2
         self.f_floor2 = float(f_floor_N) ** 2
-        self.k_N_per_m = 0.0
-        self._F = np.zeros(3)
-        self._x = np.zeros(3)
-        self._have = False
+        self.state = np.zeros(8)  # k_est, the last force (3) and position (3), 1 once a sample in contact
+
+    @property
+    def k_N_per_m(self) -> float:
+        return float(self.state[0])
 
     def reset(self) -> None:
-        self.k_N_per_m = 0.0
-        self._have = False
+        self.state[:] = 0.0
 
     def update(self, F_N: np.ndarray, x_r_m: np.ndarray) -> float:
         """Take this step's force and the rendered position it was measured at; returns k_est [N/m]."""
-        f2 = float(F_N[0] * F_N[0] + F_N[1] * F_N[1] + F_N[2] * F_N[2])
-        if f2 == 0.0 or f2 < self.f_floor2:
-            self.k_N_per_m = 0.0  # a new contact estimates anew
-            self._have = False
-            return 0.0
-        if self._have:
-            dF = F_N - self._F
-            dx = x_r_m - self._x
-            den = -float(dF @ dx)
-            if den > 0.0 and float(dx @ dx) >= self.dx_floor_m * self.dx_floor_m:
-                self.k_N_per_m = float(dF @ dF) / den
-        self._F[:] = F_N
-        self._x[:] = x_r_m
-        self._have = True
-        return self.k_N_per_m
+        return float(stiffness_update(self.state, np.asarray(F_N, dtype=float), np.asarray(x_r_m, dtype=float),
+                                      self.dx_floor2, self.f_floor2))
+
+
+def warm_up() -> None:
+    """Compile both kernels for the port's argument types (float64 arrays, floats)."""
+    z = np.zeros(3)
+    work_kernel(z, z, 1.0)
+    stiffness_update(np.zeros(8), z, z, 0.0, 0.0)

@@ -33,7 +33,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from facility.passivity.in_flight import StiffnessEstimate, in_flight_work_J
+from facility.passivity.in_flight import StiffnessEstimate
+from facility.passivity.in_flight import stiffness_update as _stiffness_update
+from facility.passivity.in_flight import work_kernel as _work
 from facility.passivity.observer import F_FLOOR_N, DelayPassivity, delay_pc_step, port_peaks as _peaks
 from facility.passivity.pair import pair_port_step
 from facility.passivity.pair_normal import pair_port_step_normal, pair_port_step_velocity
@@ -104,6 +106,10 @@ class ClientPort:
         # motion's, the least rendered step the KUKA resolves (v_floor over a step); None: first order
         self.stiffness = (StiffnessEstimate(float(v_floor_mps) * self.h, float(f_floor_N))
                           if rule_in_flight == "second_order" else None)
+        if self.stiffness is not None:  # its two kernels compiled (or loaded) here, not at the first rule call
+            from facility.passivity.in_flight import warm_up as warm_in_flight
+
+            warm_in_flight()
         kernels = {"inertial": pair_port_step, "normal": pair_port_step_normal, "velocity": pair_port_step_velocity}
         if axes not in kernels:
             raise ValueError(f"ClientPort: axes must be one of {sorted(kernels)}, got {axes!r}")
@@ -293,7 +299,9 @@ class ClientPort:
         if self.stiffness is not None:  # rule_in_flight: second_order (in_flight.py)
             if self._p_prev is None:
                 return -self.energy_J
-            return -(self.energy_J + in_flight_work_J(F, d, self.stiffness.update(F, self._p_prev)))
+            st = self.stiffness
+            k = _stiffness_update(st.state, F, self._p_prev, st.dx_floor2, st.f_floor2)
+            return -(self.energy_J + _work(F, d, k))
         return -(self.energy_J + float(F[0] * d[0] + F[1] * d[1] + F[2] * d[2]))
 
     def violation(self) -> float | None:
