@@ -5,7 +5,11 @@ pair contact_push_hil, contact_push_sim where they exist) unpaced with stage pro
 recording on and the viewer in the chosen mode, and prints per stage the median and
 p99 [us], the total, the real-time factor, and, measured in the same process, the floor:
 mj_step of the plant's scene plus the Pinocchio calls the cycle needs (controller terms,
-base integrator's centroidal map, facility gravity term), each timed bare in a tight loop.
+base integrator's centroidal map, facility gravity term), each timed bare in a tight loop
+(5000 calls of one function in a row, after each run), and a second floor of the same calls
+made once each per iteration in the cycle's order, as a cycle makes them (``floor_sequence_us``:
+each call with the caches the others leave; blocks before and after every run, so the floor
+samples the same load as the runs between them). Both ratios are printed.
 
 The runs are interleaved (one run of each scenario, then the next round), so the
 contact / free-motion ratio of each plant (contact_push_hil / paper_hil_jt,
@@ -92,10 +96,57 @@ def floor_us(plant, controller_model) -> dict[str, float]:
     return {name: float(np.median(_bare(fn))) for name, fn in calls.items()}
 
 
-def bench(path: Path, seconds: float, viewer: str, cycle: str = "auto") -> dict:
+def floor_sequence_us(plant, controller_model, iterations: int = 400) -> dict[str, float]:
+    """The same library calls as ``floor_us``, made once each per iteration in the cycle's order (the
+    centroidal map, the gravity term, the controller's terms, mj_step), as a cycle makes them: each call
+    then runs with the caches and branch history the other calls leave, not hot from calling itself
+    5000 times in a row. mj_step restarts from the same state every iteration (untimed), so the lab does
+    not fall with zero torques. Median per call over the iterations [us]."""
+    m, d = plant.model, plant.data
+    d_copy = mujoco.MjData(m)
+    qpos0, qvel0, ctrl0 = d.qpos.copy(), d.qvel.copy(), d.ctrl.copy()
+    pm, pd = controller_model.model, controller_model.data
+    q, v = controller_model.q.copy(), controller_model.v.copy()
+    fid = controller_model.ee_frame_id
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    facility = plant.name == "facility"
+    if facility:
+        im, idata = plant.integrator.model, plant.integrator.data
+        gm, gd = plant.gravity.model, plant.gravity.data
+        qa = q[7:].copy()
+    names = (["pinocchio_centroidal_map", "pinocchio_gravity"] if facility else []) + \
+        ["pinocchio_controller_terms", "mj_step"]
+    out = np.empty((iterations, len(names)))
+    perf = time.perf_counter_ns
+    for i in range(iterations):
+        d_copy.qpos[:], d_copy.qvel[:], d_copy.ctrl[:] = qpos0, qvel0, ctrl0
+        c = 0
+        if facility:
+            t0 = perf()
+            pin.computeCentroidalMap(im, idata, q)
+            t1 = perf()
+            pin.computeGeneralizedGravity(gm, gd, qa)
+            t2 = perf()
+            out[i, 0], out[i, 1] = t1 - t0, t2 - t1
+            c = 2
+        t0 = perf()
+        pin.computeAllTerms(pm, pd, q, v)
+        pin.updateFramePlacement(pm, pd, fid)
+        pin.getFrameJacobian(pm, pd, fid, lwa)
+        t1 = perf()
+        mujoco.mj_step(m, d_copy)
+        t2 = perf()
+        out[i, c], out[i, c + 1] = t1 - t0, t2 - t1
+    return {name: float(np.median(out[:, j])) / 1e3 for j, name in enumerate(names)}
+
+
+def bench(path: Path, seconds: float, viewer: str, cycle: str = "auto", blocks: int = 3) -> dict:
     from facility.build import build
 
     scn = load_scenario(path).model_copy(update={"duration_s": seconds})
+    setup = build(scn)
+    setup.controller(setup.plant.base_state(setup.plant.sense(), 0.0), setup.trajectory(0.0))
+    seq = [floor_sequence_us(setup.plant, setup.model) for _ in range(blocks)]  # before the run, and after
     with tempfile.TemporaryDirectory() as tmp:
         kwargs = {"viewer_mode": viewer} if viewer != "none" else {}
         summary = run_scenario(scn, Path(tmp), profile=True, handle_sigint=False, cycle=cycle, **kwargs)
@@ -104,10 +155,10 @@ def bench(path: Path, seconds: float, viewer: str, cycle: str = "auto") -> dict:
         trace, _ = read_trace(Path(tmp))
         in_contact = trace["in_contact"] > 0.5 if "in_contact" in trace else None
     st = summary["_stage_ns"] / 1e3
-    setup = build(scn)
-    setup.controller(setup.plant.base_state(setup.plant.sense(), 0.0), setup.trajectory(0.0))
     period = scn.facility.kuka_period_cycles if scn.plant == "facility" else None
-    return {"summary": summary, "stages": st, "floor": floor_us(setup.plant, setup.model), "in_contact": in_contact,
+    floor = floor_us(setup.plant, setup.model)
+    seq += [floor_sequence_us(setup.plant, setup.model) for _ in range(blocks)]
+    return {"summary": summary, "stages": st, "floor": floor, "floor_seq": seq, "in_contact": in_contact,
             "kuka_period": period}
 
 
@@ -195,11 +246,22 @@ def _report(name: str, cycle: str, runs: list, seconds: float) -> None:
                   f"({len(touch)} cycles of {len(stages)})")
         else:
             print(f"  cycles in contact       none in {seconds:g} s (in_contact: MuJoCo contacts of the probe only)")
-    print("  floor (bare library calls, medians):")
+    print("  floor (bare library calls, each 5000 times in a row, after each run; medians):")
     for k, v in floor.items():
         print(f"    {k:<30}{v:7.1f} us")
-    print(f"    {'floor total':<30}{floor_total:7.1f} us")
-    print(f"  cycle / floor             {total / floor_total:.2f}x\n")
+    print(f"    {'floor total':<30}{floor_total:7.1f} us   (runs {min(sum(r['floor'].values()) for r in runs):.1f}-"
+          f"{max(sum(r['floor'].values()) for r in runs):.1f})")
+    print(f"  cycle / floor             {total / floor_total:.2f}x")
+    blocks = [b for r in runs for b in r["floor_seq"]]
+    seq = {k: float(np.median([b[k] for b in blocks])) for k in blocks[0]}
+    seq_total = sum(seq.values())
+    sums = [sum(b.values()) for b in blocks]
+    print(f"  floor once per cycle (the same calls in sequence, {len(blocks)} blocks before and after the runs; "
+          "medians):")
+    for k, v in seq.items():
+        print(f"    {k:<30}{v:7.1f} us")
+    print(f"    {'floor total':<30}{seq_total:7.1f} us   (blocks {min(sums):.1f}-{max(sums):.1f})")
+    print(f"  cycle / floor once per cycle {total / seq_total:.2f}x\n")
 
 
 if __name__ == "__main__":

@@ -194,3 +194,26 @@ def test_gravity_in_the_base_frame_is_numpys_and_gives_pinocchios_torques():
         q = rng.uniform(-2.0, 2.0, 7)
         ref_model.gravity.linear = R.T @ gc.g_lab
         assert np.array_equal(gc(q, R), pin.computeGeneralizedGravity(ref_model, ref_data, q))
+
+
+def test_the_tool_frame_kernels_are_pinocchios_own_calls_bit_for_bit():
+    """law_into reads the tool's placement, LOCAL_WORLD_ALIGNED Jacobian and classical acceleration from
+    Pinocchio's Data after computeAllTerms instead of calling updateFramePlacement, getFrameJacobian and
+    forwardKinematics + getFrameClassicalAcceleration: on random states and random tool placements they are
+    Pinocchio's numbers bit for bit (Eigen's summation order of this build), and the Data views they read by
+    address are Pinocchio's memory, rewritten in place by the next computeAllTerms."""
+    from facility.build import build
+    from facility.compiled.pin_frame import check_against_pinocchio
+
+    fm = build(load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml")).model
+    assert check_against_pinocchio(fm.model, fm.ee_frame_id, trials=200, seed=3) is None
+    pm, pd = fm.model, fm.data
+    jid = pm.frames[fm.ee_frame_id].parentJoint
+    views = (pd.J, pd.oMi[jid].rotation, pd.a[jid].linear)
+    addresses = [v.ctypes.data for v in views]
+    before = [v.copy() for v in views]
+    q = pin.neutral(pm)
+    q[7:] = np.linspace(0.3, 0.9, 7)
+    pin.computeAllTerms(pm, pd, q, np.linspace(-0.2, 0.3, pm.nv))
+    assert all(not np.array_equal(v, b) for v, b in zip(views, before))  # the same memory, new values
+    assert [v.ctypes.data for v in (pd.J, pd.oMi[jid].rotation, pd.a[jid].linear)] == addresses

@@ -82,6 +82,10 @@ def facility_cycle(plant, controller, trajectory, supervisor):
             return f"{type(obj).__name__}.{name} is not its own (patched or overridden): the readable stages run it"
     if controller.model.n != 7 or controller.model.model.nv != 13 or plant.integrator.model.nv != 13:
         return "the compiled cycle is written for the 7-joint LWR on a free-flying base"
+    fm = controller.model
+    jid = fm.model.frames[fm.ee_frame_id].parentJoint
+    if jid != fm.model.njoints - 1 or any(p < 0 for p in fm.data.parents_fromRow[1:]):
+        return "the compiled cycle reads the tool frame's Jacobian for a tool on the last joint of a chain"
     if plant.kuka.cmd.max_extra_delay_periods:
         return "the KUKA command interface's extra delay (a fault) has no compiled form"
     if not contact and len(plant.extra_channels()) != _N_EXTRA:
@@ -136,6 +140,7 @@ class FacilityCycle:
         b = self.w.block
         self.state_view = ServicerState(b(K.B_BPOS), b(K.B_BQUAT), b(K.B_BLIN), b(K.B_BANG), b(K.B_Q), b(K.B_QD))
         self.fx_c0 = 55 + (14 if plant.lwr.flexible else 0)
+        self._no_gravity = np.zeros(7)  # lab_finish_into's g without gravity compensation (fx[X_PG])
         self.side = ContactSide(plant, self) if has_contact_side(plant) else None
         if self.side is not None:
             self.stages = self.contact_stages
@@ -172,6 +177,7 @@ class FacilityCycle:
             if arr.dtype != np.float64 or not arr.flags.c_contiguous:
                 raise RuntimeError("lab_finish_into expects MjData's float64 C-contiguous buffers")
             fx[slot] = arr.ctypes.data
+        self._pin_addresses()
         fx[FK.X_NQ], fx[FK.X_NU], fx[FK.X_NM] = d.qpos.size, d.ctrl.size, d.M.size
         fx[FK.X_NBODY], fx[FK.X_NSITE] = d.xpos.shape[0], d.site_xpos.shape[0]
         # --- the facility's floats
@@ -189,6 +195,28 @@ class FacilityCycle:
         sc[FK.S_INVRAMP] = cmd._inv_ramp_s
         self._k = 0
         self.refused = None
+
+    def _pin_addresses(self) -> None:
+        """law_into's and lab_finish_into's Pinocchio inputs by address (fx[X_PM..X_PG]): the controller's
+        Data.M, nle, J, the tool joint's oMi, v, a, the gravity model's gravity.linear and Data.g, each an
+        eigenpy view of Pinocchio's own memory (checked: float64, contiguous as law_into reads it)."""
+        fx, b, fm, gravity = self.fx, self.w.block, self.fm, self.plant.gravity
+        pd, frame = fm.data, fm.model.frames[fm.ee_frame_id]
+        jid = frame.parentJoint
+        oMi, v, a = pd.oMi[jid], pd.v[jid], pd.a[jid]
+        self._pin_views = views = [(FK.X_PM, pd.M, "F"), (FK.X_PNLE, pd.nle, "C"), (FK.X_PJ, pd.J, "F"),
+                                   (FK.X_POR, oMi.rotation, "F"), (FK.X_POT, oMi.translation, "C"),
+                                   (FK.X_PVL, v.linear, "C"), (FK.X_PVA, v.angular, "C"),
+                                   (FK.X_PAL, a.linear, "C"), (FK.X_PAA, a.angular, "C")]
+        if gravity is not None:
+            views += [(FK.X_GLIN, gravity._gravity.linear, "C"), (FK.X_PG, gravity.data.g, "C")]
+        for slot, arr, order in views:
+            if arr.dtype != np.float64 or not arr.flags[f"{order}_CONTIGUOUS"] or arr.flags.owndata:
+                raise RuntimeError("law_into expects views of Pinocchio's float64 Data, contiguous as it reads them")
+            fx[slot] = arr.ctypes.data
+        if gravity is None:
+            fx[FK.X_PG] = self._no_gravity.ctypes.data
+        b(FK.F_FPR)[:], b(FK.F_FPT)[:] = frame.placement.rotation.ravel(), frame.placement.translation
 
     def sense(self) -> None:
         """Load the run's state, then the first cycle's sensing (later ones end ``lab_actuate_step_into``)."""
@@ -217,6 +245,9 @@ class FacilityCycle:
         after the last step (the compiled pass senses right after mj_step)."""
         ReferenceCycle.sync(self, row_code)  # the Measurement, the controller's output and model, the info
         plant, b, fx = self.plant, self.w.block, self.fx
+        fm = self.fm  # what the readable update also leaves: its J and Data.oMf of the tool (law_into's)
+        fm.J = b(FK.F_JLWA).reshape(6, fm.model.nv).copy()
+        pin.updateFramePlacement(fm.model, fm.data, fm.ee_frame_id)
         integ, kuka = plant.integrator, plant.kuka
         if self.side is None:  # with a contact side the readable integrator ran every sample itself
             st = integ.state
@@ -264,9 +295,8 @@ class FacilityCycle:
         len(stages) - 2) it also writes the perf_counter_ns at the end of each stage but the last two."""
         plant, w, fx = self.plant, self.w, self.fx
         ws, ix, blk = w.ws, w.ix, w.block
-        pm, pd, fid = self.fm.model, self.fm.data, self.fm.ee_frame_id
-        nv, n = pm.nv, self.fm.n
-        q_pin, v_pin, M_pin, nle = self.q_pin, self.v_pin, self.M_pin, self.nle
+        pm, pd = self.fm.model, self.fm.data
+        q_pin, v_pin = self.q_pin, self.v_pin
         q, ref_twist = blk(K.B_Q), blk(K.B_RTW)
         d = plant.data
         qpos, qvel, ctrl, bias, passive, qM, applied = d.qpos, d.qvel, d.ctrl, d.qfrc_bias, d.qfrc_passive, d.M, \
@@ -279,17 +309,12 @@ class FacilityCycle:
         centroidal = pin.computeCentroidalMap
         com0 = idata.com[0]  # a view of Pinocchio's data.com[0], which computeCentroidalMap rewrites in place
         gravity = plant.gravity
-        if gravity is not None:
-            g_model, g_data, g_motion = gravity.model, gravity.data, gravity._gravity
-            generalized_gravity, g_base = pin.computeGeneralizedGravity, blk(FK.F_GBASE)
-        no_gravity = np.zeros(n)
-        all_terms, placement, jacobian = pin.computeAllTerms, pin.updateFramePlacement, pin.getFrameJacobian
-        fk, acc = pin.forwardKinematics, pin.getFrameClassicalAcceleration
-        zeros_nv = np.zeros(nv)
+        if gravity is not None:  # its gravity Motion holds R^T g already (lab_sense_into writes it)
+            g_model, g_data, generalized_gravity = gravity.model, gravity.data, pin.computeGeneralizedGravity
+        all_terms = pin.computeAllTerms
         base, law, finish = FK.base_into, FK.law_into, FK.lab_finish_into
         ref_sample = self.ref_sample
         sampled = ref_sample is not None
-        no_drift = np.zeros(6)  # law_into's J' v argument under JT (unused)
         rpos, rrot, racc = blk(K.B_RPOS), blk(K.B_RROT).reshape(3, 3), blk(K.B_RACC)
         period = plant.kuka.cmd.period
         kuka_ik = FK.kuka_ik_into
@@ -300,17 +325,14 @@ class FacilityCycle:
         if contact is not None:
             c_base, c_command, c_record = contact.base_state, contact.command, contact.record_tail
             c_before, c_sense, c_step = contact.before_step, contact.sense_tail, FK.lab_step_into
-        A_unused = np.zeros((6, nv))  # base_into's map when it only loads Pinocchio's (q, v)
+        A_unused = np.zeros((6, pm.nv))  # base_into's map when it only loads Pinocchio's (q, v)
 
         def step(t_s, row):
             k = cyc._k
             if contact is None:
                 A = centroidal(im, idata, iq)
-            if gravity is not None:  # GravityCompensation.__call__ with R^T g from the sensing pass
-                g_motion.linear = g_base
-                g = generalized_gravity(g_model, g_data, q)
-            else:
-                g = no_gravity
+            if gravity is not None:  # GravityCompensation.__call__ (R^T g set by the sensing pass) into Data.g
+                generalized_gravity(g_model, g_data, q)
             if marks is not None:
                 marks[0] = perf()
             if contact is not None:  # the readable base_state (its own centroidal map), then (q, v)
@@ -322,18 +344,13 @@ class FacilityCycle:
                 base(ws, ix, fx, A, com0, k > 0)
             if marks is not None:
                 marks[1] = perf()
-            all_terms(pm, pd, q_pin, v_pin)
-            H = placement(pm, pd, fid).homogeneous
-            J = jacobian(pm, pd, fid, _LWA)
-            if fl:
-                fk(pm, pd, q_pin, v_pin, zeros_nv)  # J' v (FreeFloatingModel.drift_acceleration)
-                drift = acc(pm, pd, fid, _LWA).vector
+            all_terms(pm, pd, q_pin, v_pin)  # law_into reads the tool's placement, J and J' v from its Data
             if marks is not None:
                 marks[2] = perf()
             if sampled:  # a client's Python reference (it reads the plant, not the reduction)
                 r = ref_sample(t_s)
                 rpos[:], rrot[:], ref_twist[:], racc[:] = r.pos_m, r.rot, r.twist, r.accel
-            law(ws, ix, M_pin, nle, J, H, drift if fl else no_drift, traj, t_s, fl, sampled)
+            law(ws, ix, fx, traj, t_s, fl, sampled)
             if marks is not None:
                 marks[3] = perf()
             if k % period == 0:  # the KUKA IK at its period (KukaRig.command's send cycle), compiled
@@ -346,7 +363,7 @@ class FacilityCycle:
                 c_record(row)
             if marks is not None:
                 marks[4] = perf()
-            code = finish(ws, ix, fx, g, row, warn, warn_mask, t_s, k)
+            code = finish(ws, ix, fx, row, warn, warn_mask, t_s, k)
             if contact is not None and code < 0 and cyc.refused is None:
                 c_before()
                 c_step(ws, ix, fx, qpos, qvel, ctrl, bias, passive, qM, applied, xpos, xmat, site_xpos)

@@ -6,17 +6,16 @@ centroidal map (the virtual base, momentum form) and the gravity torques g(q, R_
 * ``base_into``: the momentum form's sample (facility.kernels.momentum_form_advance and
   the readable integrator's ``_finish``: the base twist turned into inertial axes by
   MuJoCo's own mju_rotVecQuat), then Pinocchio's (q, v) of that state for the controller.
-* Pinocchio's terms, then ``law_into``: the free-floating reduction, ``task_into`` and the
-  JT/FL law, the reference plant's and the controller's kernels in one call.
+* Pinocchio's computeAllTerms, then ``law_into``: the tool frame's terms from Pinocchio's Data by
+  address (facility.compiled.pin_frame), the free-floating reduction, ``task_into`` and the JT/FL law.
 * At the KUKA period ``kuka_ik_into``: the flange target and the compiled IK
   (facility.kuka_ik.kernels, which the readable KukaRig.solve_command calls too).
-* ``lab_finish_into`` (``lab_actuate_step_into`` on MjData's buffers by address): tau_d = tau + g, the LWR's drive (joint-torque loop or
-  saturation), the KUKA's RSI-like command interface (``_push``, ``_current``: the
-  readable facility.kuka_ik.ik.KukaCommandInterface without faults) and joint servo, the
-  trace row with the facility's 35 extra columns, the supervisor's check; if the row
-  passes, the Stribeck friction (friction_kernels.friction_apply), mj_step (its C function) and the next cycle's sensing
-  (``lab_sense_into``: the LWR's encoders and torque sensors, the KUKA's encoders and
-  flange, the lab's LWR base in inertial axes).
+* ``lab_finish_into`` (``lab_actuate_step_into`` on MjData's buffers and Pinocchio's g by address):
+  tau_d = tau + g, the LWR's drive (joint-torque loop or saturation), the KUKA's RSI-like command
+  interface (``_push``, ``_current``: KukaCommandInterface without faults) and joint servo, the trace
+  row with the facility's 35 extra columns, the supervisor's check; if the row passes, the Stribeck
+  friction (friction_kernels.friction_apply), mj_step (its C function) and the next cycle's sensing
+  (``lab_sense_into``: the LWR's and the KUKA's encoders, the flange, the LWR base's pose, R^T g).
 
 With a contact side (facility.compiled.facility_contact) ``lab_actuate_step_into`` returns
 after the check (``fx[X_SPLIT]``), the contact side's Python stages run, and
@@ -33,7 +32,7 @@ integers in a second table ``fx`` (X_* slots).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import carray, farray, njit
 
 from controllers.kernels import feedback_linearization_law, jacobian_transpose_law, load_servicer_state
 from controllers.kernels import reduce_free_floating
@@ -44,10 +43,10 @@ from facility.compiled.kernels import B_RACC, B_RTW, B_X
 from facility.compiled.kernels import B_RROT, B_TAU, B_TH, B_TS, B_VPIN, I_FLEX, I_FRIC, I_GROUPS, I_NCOL
 from facility.compiled.kernels import I_NG, _m, _v
 from facility.compiled.kernels import lwr_drive_into, lwr_sense_into, task_given_into, task_into
-from numba import carray
 
 from facility.compiled.cfunc import call_void, f64_ptr
 from facility.compiled.friction_kernels import friction_apply
+from facility.compiled.pin_frame import frame_classical_lwa_into, frame_jacobian_lwa_into, frame_placement_into
 from facility.base_integrator.wrench import wrench_impulse_into
 from facility.kernels import momentum_form_advance, pose_chain_into, record_row_into, rotate_t_into, servo_into
 from facility.kuka_ik.kernels import P_SIZE, flange_target_into, rig_command_into
@@ -62,11 +61,15 @@ __all__ = ["lab_sense_into", "base_into", "law_into", "kuka_ik_into", "lab_finis
  F_RIL, F_PIL, F_RMI, F_PMI,
  F_SKP, F_SKD, F_SKI, F_SINT, F_SLIM, F_STAU, F_SBIAS,
  F_CQ, F_CPREV, F_CLAST, F_CDELTA, F_CRAMP, F_COUT, F_CVEL, F_PEND,
- F_IKP, F_IKWARM, F_IKPREV, F_IKSTAT, F_IKDT, F_TAR, F_TAP, F_TBR, F_TBP, F_GLAB, F_GBASE) = range(44, 44 + 45)
-N_FACILITY_BLOCKS = 45
+ F_IKP, F_IKWARM, F_IKPREV, F_IKSTAT, F_IKDT, F_TAR, F_TAP, F_TBR, F_TBP, F_GLAB, F_GBASE,
+ F_JLWA, F_OMF, F_DRIFT, F_FPR, F_FPT) = range(44, 44 + 50)
+N_FACILITY_BLOCKS = 50
 # F_IKP..F_TBP: the servicer KUKA's compiled IK (facility.kuka_ik.kernels): its P, warm start, last
 # command, stats, command period [s], and flange_target_into's fixed transforms A (R, p) and B (R, p);
 # F_GLAB, F_GBASE: gravity in the lab and in the LWR base frame (GravityCompensation's g_lab, R^T g_lab)
+# F_JLWA, F_OMF, F_DRIFT: the tool frame's LOCAL_WORLD_ALIGNED Jacobian (6 x 13), placement (4 x 4) and (FL)
+# classical acceleration J' v, computed by law_into from Pinocchio's Data (facility.compiled.pin_frame); F_FPR,
+# F_FPT: the tool frame's fixed placement in its joint (rotation row-major, translation)
 # F_SCAL: integrator dt [s], system mass [kg], h != 0 (1.0/0.0), KUKA servo dt [s], 1 / (period dt) [1/s], (unused)
 S_DT, S_MASS, S_HASH, S_KDT, S_INVRAMP = range(5)
 
@@ -75,7 +78,8 @@ S_DT, S_MASS, S_HASH, S_KDT, S_INVRAMP = range(5)
  X_PERIOD, X_DELAYC, X_INTERP, X_CAP, X_HEAD, X_COUNT, X_TLAST, X_HASLAST, X_PENDING, X_REFUSED, X_QT,
  X_C0, X_STEP, X_FORWARD, X_MAT2QUAT, X_ROTVEC, X_MADDR, X_DADDR, X_SOLVEM, X_NV, X_SPLIT,
  X_AQPOS, X_AQVEL, X_ACTRL, X_ABIAS, X_APASS, X_AQM, X_AAPP, X_AXPOS, X_AXMAT, X_ASITE,
- X_NQ, X_NU, X_NM, X_NBODY, X_NSITE) = range(42)
+ X_NQ, X_NU, X_NM, X_NBODY, X_NSITE,
+ X_PM, X_PNLE, X_PJ, X_POR, X_POT, X_PVL, X_PVA, X_PAL, X_PAA, X_GLIN, X_PG) = range(53)
 # X_AQPOS..X_ASITE: the addresses of MjData's qpos, qvel, ctrl, qfrc_bias, qfrc_passive, M, qfrc_applied,
 # xpos, xmat, site_xpos (``lab_finish_into`` views them with cfunc.f64_ptr), X_NQ..X_NSITE their sizes
 # X_STEP..X_ROTVEC, X_SOLVEM: the C addresses of mj_step, mj_forward, mju_mat2Quat, mju_rotVecQuat, mj_solveM
@@ -83,7 +87,13 @@ S_DT, S_MASS, S_HASH, S_KDT, S_INVRAMP = range(5)
 # X_SPLIT: 1 when the contact side's Python stages run between the check and the step (a client, a tool,
 # a bumper: facility.compiled.facility's contact mode), so lab_actuate_step_into returns after the check
 # and ``lab_step_into`` steps
-X_TABLES = 42  # (>= the slots above) where the address tables and the queue's delivery cycles start
+# X_PM..X_PAA: the addresses of the controller's Pinocchio Data.M, nle, J (world frame), the tool joint's
+# oMi rotation and translation, its v (linear, angular) and a (linear, angular): eigenpy's views of Data's
+# own memory, which no algorithm reallocates (law_into reads them after computeAllTerms); X_GLIN: the
+# gravity compensation model's gravity.linear (lab_sense_into writes R^T g there, as GravityCompensation's
+# setter does), X_PG: its Data.g (computeGeneralizedGravity's result; without gravity compensation a
+# zero vector of the cycle's)
+X_TABLES = 53  # (>= the slots above) where the address tables and the queue's delivery cycles start
 if X_NV >= X_TABLES:  # the slots would overlap the tables
     raise ImportError("facility_kernels: X_TABLES must follow the last fx slot")
 
@@ -113,7 +123,12 @@ def lab_sense_into(ws, ix, fx, qpos, qvel, ctrl, xpos, xmat, site_xpos):
     for i in range(n):
         iq[7 + i] = q[i]
     if fx[X_GRAV]:  # gravity in the LWR base frame at this instant (GravityCompensation.__call__'s R^T g)
-        rotate_t_into(xmat[lb].reshape((3, 3)), _v(ws, ix, F_GLAB, 3), _v(ws, ix, F_GBASE, 3))
+        gb = _v(ws, ix, F_GBASE, 3)
+        rotate_t_into(xmat[lb].reshape((3, 3)), _v(ws, ix, F_GLAB, 3), gb)
+        if fx[X_GLIN] != 0:  # into the gravity model's own Motion (its ``.linear = `` setter's copy)
+            gl = carray(f64_ptr(fx[X_GLIN]), 3)
+            for i in range(3):
+                gl[i] = gb[i]
 
 
 @njit(cache=True)
@@ -145,15 +160,25 @@ def base_into(ws, ix, fx, A, com0, advance):
 
 
 @njit(cache=True)
-def law_into(ws, ix, M_pin, nle, J, oMf, drift, traj, t_s, fl, sampled):
-    """After Pinocchio's terms, in one call: the free-floating reduction (eq. 2-3,
+def law_into(ws, ix, fx, traj, t_s, fl, sampled):
+    """After Pinocchio's computeAllTerms, in one call: the tool frame's placement, LOCAL_WORLD_ALIGNED
+    Jacobian and (FL) classical acceleration J' v from Pinocchio's Data by address (fx[X_PM..X_PAA];
+    facility.compiled.pin_frame: updateFramePlacement's, getFrameJacobian's and forwardKinematics +
+    getFrameClassicalAcceleration's numbers, bit for bit), the free-floating reduction (eq. 2-3,
     controllers.kernels.reduce_free_floating), the task (the reference at ``t_s`` from ``traj``,
     or, ``sampled``, the one a Python reference wrote into the workspace; the tool pose and
-    twist, the pose error: task_into / task_given_into) and the law, FL (eq. 13, 15; ``drift``:
-    J' v) when ``fl``, else JT (eq. 8, 11): the controller's own kernels, called here instead
-    of from Python (three calls and ~26 array arguments fewer a cycle)."""
+    twist, the pose error: task_into / task_given_into) and the law, FL (eq. 13, 15) when ``fl``,
+    else JT (eq. 8, 11): the controller's own kernels, called here instead of from Python."""
     n = 7
     nv = n + 6
+    M_pin, nle = farray(f64_ptr(fx[X_PM]), (nv, nv)), carray(f64_ptr(fx[X_PNLE]), nv)  # Data.M is column-major
+    R_i, p_f = farray(f64_ptr(fx[X_POR]), (3, 3)), _v(ws, ix, F_FPT, 3)
+    oMf, J, drift = _m(ws, ix, F_OMF, 4, 4), _m(ws, ix, F_JLWA, 6, nv), _v(ws, ix, F_DRIFT, 6)
+    frame_placement_into(R_i, carray(f64_ptr(fx[X_POT]), 3), _m(ws, ix, F_FPR, 3, 3), p_f, oMf)
+    frame_jacobian_lwa_into(farray(f64_ptr(fx[X_PJ]), (6, nv)), oMf, J)
+    if fl:
+        frame_classical_lwa_into(R_i, carray(f64_ptr(fx[X_PVL]), 3), carray(f64_ptr(fx[X_PVA]), 3),
+                                 carray(f64_ptr(fx[X_PAL]), 3), carray(f64_ptr(fx[X_PAA]), 3), p_f, drift)
     M, L_s, J_star = _m(ws, ix, B_M, nv, nv), _m(ws, ix, B_LS, n, n), _m(ws, ix, B_JS, 6, n)
     reduce_free_floating(M_pin, nle, J, M, _m(ws, ix, B_X, 6, n), J_star, _m(ws, ix, B_HS, n, n),
                          _v(ws, ix, B_CS, n), _m(ws, ix, B_LB, 6, 6), L_s)
@@ -318,10 +343,12 @@ def lab_actuate_step_into(ws, ix, fx, qpos, qvel, ctrl, qfrc_bias, qfrc_passive,
 
 
 @njit(cache=True)
-def lab_finish_into(ws, ix, fx, g, row, warn, warn_mask, t_s, k):
-    """``lab_actuate_step_into`` on the plant's MjData buffers viewed from their addresses (fx[X_AQPOS..]):
-    the free-motion cycle's last call with 9 arguments instead of 19."""
+def lab_finish_into(ws, ix, fx, row, warn, warn_mask, t_s, k):
+    """``lab_actuate_step_into`` on the plant's MjData buffers viewed from their addresses (fx[X_AQPOS..])
+    and the gravity torques from Pinocchio's Data.g (fx[X_PG]): the free-motion cycle's last call with 8
+    arguments instead of 19."""
     nv, nb = fx[X_NV], fx[X_NBODY]
+    g = carray(f64_ptr(fx[X_PG]), 7)
     return lab_actuate_step_into(
         ws, ix, fx, carray(f64_ptr(fx[X_AQPOS]), fx[X_NQ]), carray(f64_ptr(fx[X_AQVEL]), nv),
         carray(f64_ptr(fx[X_ACTRL]), fx[X_NU]), carray(f64_ptr(fx[X_ABIAS]), nv), carray(f64_ptr(fx[X_APASS]), nv),

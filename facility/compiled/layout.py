@@ -43,7 +43,8 @@ def facility_sizes(queue_cap: int) -> list[int]:
             6, 6, 6, 6, 6, 6, 6,               # KUKA servo: kp, kd, ki, integral, limit, tau, bias
             6 * queue_cap, 6, 6, 6, 6, 6, 6, 6,  # command interface: queue, prev, last, delta, ramp, out, vel, pending
             P_SIZE, 6, 6, 4, 1, 9, 3, 9, 3,    # the KUKA IK: P, warm start, last command, stats, period, A, B
-            3, 3]                              # gravity: in the lab, in the LWR base frame
+            3, 3,                              # gravity: in the lab, in the LWR base frame
+            6 * (n + 6), 16, 6, 9, 3]          # the tool frame: J (LWA), oMf, J' v, its placement in its joint (R, p)
 
 
 class Workspace:

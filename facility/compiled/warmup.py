@@ -253,8 +253,15 @@ def warm_up_facility() -> None:
     traj = np.array([0.0, 1.0, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1])
     K.task_into(w.ws, w.ix, J, np.eye(4), traj, 0.0)
     FK.task_given_into(w.ws, w.ix, J, np.eye(4))  # a client's Python reference (facility.compiled.facility)
-    M_pin = np.asfortranarray(np.eye(13))  # pinocchio.Data.M's layout
-    FK.law_into(w.ws, w.ix, M_pin, np.zeros(13), J, np.eye(4), np.zeros(6), traj, 0.0, False, False)
+    # law_into reads Pinocchio's Data by address (facility.compiled.facility._pin_addresses): dummy buffers in
+    # its layouts (M and J column-major), the tool on the joint's origin (J's columns as above, oMf = I)
+    pin_bufs = (np.asfortranarray(np.eye(13)), np.zeros(13), np.asfortranarray(J), np.asfortranarray(np.eye(3)),
+                np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(7))
+    for slot, arr in zip((FK.X_PM, FK.X_PNLE, FK.X_PJ, FK.X_POR, FK.X_POT, FK.X_PVL, FK.X_PVA, FK.X_PAL, FK.X_PAA,
+                          FK.X_GLIN, FK.X_PG), pin_bufs):
+        fx[slot] = arr.ctypes.data
+    w.block(FK.F_FPR)[:] = np.eye(3).ravel()
+    FK.law_into(w.ws, w.ix, fx, traj, 0.0, False, False)
     warn = np.zeros(8, dtype=np.int32)[::2]
     code = FK.lab_actuate_step_into(w.ws, w.ix, fx, qpos, qvel, ctrl, np.zeros(nv), np.zeros(nv), np.ones(nv),
                                     np.zeros(nv), xpos, xmat, site, np.zeros(7), np.zeros(ncol), warn,
@@ -266,7 +273,7 @@ def warm_up_facility() -> None:
                           FK.X_AXPOS, FK.X_AXMAT, FK.X_ASITE), bufs):
         fx[slot] = arr.ctypes.data
     fx[FK.X_NQ], fx[FK.X_NU], fx[FK.X_NM], fx[FK.X_NV], fx[FK.X_NBODY], fx[FK.X_NSITE] = 40, 20, nv, nv, 4, 4
-    code = FK.lab_finish_into(w.ws, w.ix, fx, np.zeros(7), np.zeros(ncol), warn, np.ones(4, dtype=np.bool_), 0.0, 0)
+    code = FK.lab_finish_into(w.ws, w.ix, fx, np.zeros(ncol), warn, np.ones(4, dtype=np.bool_), 0.0, 0)
     if code != 0:
         raise RuntimeError(f"facility compiled cycle warm-up: lab_finish_into's dummy row passed ({code})")
     from facility.kuka_ik.ik import KUKA_HOME_Q_RAD, IKSettings, KukaKinematics
