@@ -6,7 +6,8 @@ simulated seconds (into the move), then times, in the state the cycle has reache
 kernels (the workspace, the integer table and MjData restored after each block, so every block starts
 from the same state), the whole step, and the runner's own per-cycle work (run_compiled_loop around a
 step that does nothing). Blocks of ``--block`` calls, the pieces interleaved block by block (a load
-spike hits all of them alike), median of the blocks' per-call means [us].
+spike hits all of them alike), each call timed on its own, median over the calls [us] (robust to the
+preemptions of a shared machine; the runner's line is a block's mean, so it is not).
 
     python benchmarks/bench_facility_pieces.py [--scenario paper_hil_jt] [--blocks 40] [--block 200]
 
@@ -116,15 +117,19 @@ def pieces(cyc, t_s: float, row: np.ndarray) -> dict:
     }
 
 
-def _time_block(fn, n: int) -> float:
+def _time_block(fn, n: int) -> np.ndarray:
+    """Each of ``n`` calls timed on its own [us] (a median over calls is robust to the preemptions a
+    block's mean takes in on a shared machine)."""
     perf = time.perf_counter_ns
-    t0 = perf()
-    for _ in range(n):
+    out = np.empty(n)
+    for i in range(n):
+        t0 = perf()
         fn()
-    return (perf() - t0) / n / 1e3
+        out[i] = perf() - t0
+    return out / 1e3
 
 
-def runner_overhead_us(cols, n: int) -> float:
+def runner_overhead_us(cols, n: int) -> np.ndarray:
     """run_compiled_loop's own per-cycle work (clock, row, the checks, the flush counter) around a no-op step."""
     from facility.compiled import run_compiled_loop
     from facility.rt_loop.clock import AsFastAsPossible
@@ -136,7 +141,7 @@ def runner_overhead_us(cols, n: int) -> float:
                            last_tau=np.zeros(7), trajectory=None, path="compiled")
     rec = TraceRecorder(cols, None, capacity_rows=n)
     res = run_compiled_loop(fake, n, 1e-3, rec, AsFastAsPossible())
-    return res.wall_s / n * 1e6
+    return np.full(1, res.wall_s / n * 1e6)
 
 
 def main() -> int:
@@ -159,21 +164,23 @@ def main() -> int:
         step(t_s, row)
 
     calls["whole step()"] = whole
+    calls["(the timer and a lambda: included above)"] = lambda: None
     times = {k: [] for k in calls}
-    times["runner per cycle (no-op step)"] = []
+    times["runner per cycle (no-op step; block mean)"] = []
     for _ in range(args.blocks):
         for name, fn in calls.items():
             times[name].append(_time_block(fn, args.block))
             snap.restore()
-        times["runner per cycle (no-op step)"].append(runner_overhead_us(cols, args.block))
+        times["runner per cycle (no-op step; block mean)"].append(runner_overhead_us(cols, args.block))
+    times = {k: np.concatenate(v) for k, v in times.items()}
     med = {k: float(np.median(v)) for k, v in times.items()}
     period = cyc.plant.kuka.cmd.period
     print(f"{args.scenario}: compiled facility cycle at t = {t_s:g} s, {args.blocks} blocks x {args.block} calls, "
-          "interleaved; median of block means [us]")
+          "interleaved; median over the calls [us]")
     for k, v in med.items():
         lo, hi = np.percentile(times[k], [10, 90])
-        print(f"  {k:<50}{v:8.2f}   (min {min(times[k]):.2f}, p10-p90 of blocks {lo:.2f}-{hi:.2f})")
-    per_cycle = [k for k in calls if k != "whole step()" and not k.startswith("(replaced)")]
+        print(f"  {k:<50}{v:8.2f}   (p10-p90 {lo:.2f}-{hi:.2f})")
+    per_cycle = [k for k in calls if k != "whole step()" and not k.startswith("(")]
     total = sum(med[k] / (period if k.startswith("kuka_ik_into") else 1) for k in per_cycle)
     print(f"  {'sum of the cycle pieces (IK / period)':<50}{total:8.2f}")
     print(f"  {'glue (whole step - sum)':<50}{med['whole step()'] - total:8.2f}")
