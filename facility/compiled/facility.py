@@ -14,9 +14,11 @@ passes, readable calls for its events (facility.compiled.facility_contact). Not 
 acceleration-form integrator, the client's passive integrator.
 
 The Pinocchio calls stay Python calls, the readable stages' own: the integrator's
-computeCentroidalMap, GravityCompensation's computeGeneralizedGravity (its R^T g from the
-sensing pass), the controller's computeAllTerms + updateFramePlacement + getFrameJacobian
-(FL: + forwardKinematics + getFrameClassicalAcceleration). The KUKA IK at its period is
+computeCentroidalMap, GravityCompensation's computeGeneralizedGravity (its R^T g written into
+the model's gravity Motion by the sensing pass), the controller's computeAllTerms; what the
+readable controller then asks Pinocchio for (updateFramePlacement, getFrameJacobian; FL:
+forwardKinematics + getFrameClassicalAcceleration) ``law_into`` computes from Pinocchio's Data
+by address, bit for bit (facility.compiled.pin_frame). The KUKA IK at its period is
 compiled (facility.kuka_ik.kernels, the kernel the readable KukaRig.solve_command calls).
 Sample 0 of the virtual base is the readable integrator's own step (its first twist
 comes from LAPACK's dgesv, not the compiled 6x6 solve of the later samples).
