@@ -217,3 +217,22 @@ def test_the_tool_frame_kernels_are_pinocchios_own_calls_bit_for_bit():
     pin.computeAllTerms(pm, pd, q, np.linspace(-0.2, 0.3, pm.nv))
     assert all(not np.array_equal(v, b) for v, b in zip(views, before))  # the same memory, new values
     assert [v.ctypes.data for v in (pd.J, pd.oMi[jid].rotation, pd.a[jid].linear)] == addresses
+
+
+def test_a_tool_frame_off_the_chains_last_joint_keeps_the_facility_readable():
+    # law_into's frame Jacobian takes every column of data.J: a tool on an inner joint (whose Jacobian has
+    # zero columns past it) is not its case, so the run says why and runs the readable stages.
+    from facility.build import build
+    from facility.compiled.facility import facility_cycle
+    from facility.safety.supervisor import Supervisor
+    from facility.trace import trace_columns
+
+    scn = load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml")
+    setup = build(scn)
+    plant, fm = setup.plant, setup.model
+    sv = Supervisor(scn.safety, plant, trace_columns(True, plant.extra_channels()))
+    assert not isinstance(facility_cycle(plant, setup.controller, setup.trajectory, sv), str)
+    inner = next(i for i, f in enumerate(fm.model.frames) if 0 < f.parentJoint < fm.model.njoints - 1)
+    fm.ee_frame_id = inner
+    why = facility_cycle(plant, setup.controller, setup.trajectory, sv)
+    assert isinstance(why, str) and "last joint of a chain" in why

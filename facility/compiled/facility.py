@@ -86,7 +86,8 @@ def facility_cycle(plant, controller, trajectory, supervisor):
         return "the compiled cycle is written for the 7-joint LWR on a free-flying base"
     fm = controller.model
     jid = fm.model.frames[fm.ee_frame_id].parentJoint
-    if jid != fm.model.njoints - 1 or any(p < 0 for p in fm.data.parents_fromRow[1:]):
+    rows = list(fm.data.parents_fromRow)  # a chain: each column's parent column is the one before it
+    if jid != fm.model.njoints - 1 or rows != list(range(-1, len(rows) - 1)):
         return "the compiled cycle reads the tool frame's Jacobian for a tool on the last joint of a chain"
     if plant.kuka.cmd.max_extra_delay_periods:
         return "the KUKA command interface's extra delay (a fault) has no compiled form"
