@@ -194,3 +194,45 @@ def test_gravity_in_the_base_frame_is_numpys_and_gives_pinocchios_torques():
         q = rng.uniform(-2.0, 2.0, 7)
         ref_model.gravity.linear = R.T @ gc.g_lab
         assert np.array_equal(gc(q, R), pin.computeGeneralizedGravity(ref_model, ref_data, q))
+
+
+def test_the_tool_frame_kernels_are_pinocchios_own_calls_bit_for_bit():
+    """law_into reads the tool's placement, LOCAL_WORLD_ALIGNED Jacobian and classical acceleration from
+    Pinocchio's Data after computeAllTerms instead of calling updateFramePlacement, getFrameJacobian and
+    forwardKinematics + getFrameClassicalAcceleration: on random states and random tool placements they are
+    Pinocchio's numbers bit for bit (Eigen's summation order of this build), and the Data views they read by
+    address are Pinocchio's memory, rewritten in place by the next computeAllTerms."""
+    from facility.build import build
+    from facility.compiled.pin_frame import check_against_pinocchio
+
+    fm = build(load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml")).model
+    assert check_against_pinocchio(fm.model, fm.ee_frame_id, trials=200, seed=3) is None
+    pm, pd = fm.model, fm.data
+    jid = pm.frames[fm.ee_frame_id].parentJoint
+    views = (pd.J, pd.oMi[jid].rotation, pd.a[jid].linear)
+    addresses = [v.ctypes.data for v in views]
+    before = [v.copy() for v in views]
+    q = pin.neutral(pm)
+    q[7:] = np.linspace(0.3, 0.9, 7)
+    pin.computeAllTerms(pm, pd, q, np.linspace(-0.2, 0.3, pm.nv))
+    assert all(not np.array_equal(v, b) for v, b in zip(views, before))  # the same memory, new values
+    assert [v.ctypes.data for v in (pd.J, pd.oMi[jid].rotation, pd.a[jid].linear)] == addresses
+
+
+def test_a_tool_frame_off_the_chains_last_joint_keeps_the_facility_readable():
+    # law_into's frame Jacobian takes every column of data.J: a tool on an inner joint (whose Jacobian has
+    # zero columns past it) is not its case, so the run says why and runs the readable stages.
+    from facility.build import build
+    from facility.compiled.facility import facility_cycle
+    from facility.safety.supervisor import Supervisor
+    from facility.trace import trace_columns
+
+    scn = load_scenario(SCENARIO_DIR / "paper_hil_jt.yaml")
+    setup = build(scn)
+    plant, fm = setup.plant, setup.model
+    sv = Supervisor(scn.safety, plant, trace_columns(True, plant.extra_channels()))
+    assert not isinstance(facility_cycle(plant, setup.controller, setup.trajectory, sv), str)
+    inner = next(i for i, f in enumerate(fm.model.frames) if 0 < f.parentJoint < fm.model.njoints - 1)
+    fm.ee_frame_id = inner
+    why = facility_cycle(plant, setup.controller, setup.trajectory, sv)
+    assert isinstance(why, str) and "last joint of a chain" in why
