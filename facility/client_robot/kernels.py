@@ -6,6 +6,7 @@ import numpy as np
 from numba import njit
 
 from facility.client.virtual_kernels import wrench_to_com_into
+from facility.eigen_products import se3_product_into  # Pinocchio's SE3 product, bit for bit
 
 __all__ = ["flange_wrench_to_com_into", "se3_product_into", "flange_target_rot_into", "warm_up"]
 
@@ -32,27 +33,6 @@ def flange_wrench_to_com_into(R_il, site_mat9, p_s_com, ft_comp, dt, R_is, r_i, 
     wrench_to_com_into(ft_comp, R_is, r_i, out)
     for i in range(3):
         impulse[i] += out[i] * dt
-
-
-@njit(cache=True)
-def se3_product_into(Ra, pa, Rb, pb, Rout, pout):
-    """(Rout, pout) = (Ra, pa) * (Rb, pb), the products summed in Pinocchio's (Eigen's) order, so the
-    result is pin.SE3's ``*`` bit for bit (tests/test_client_flange_target.py checks it against Pinocchio).
-
-    Eigen evaluates the fixed-size 3x3 products (R Rb, R pb) with SSE2 packets over rows 0 and 1,
-    summing a0 b0 + a1 b1 first, then + a2 b2; row 2 is a scalar reduction, a0 b0 + (a1 b1 + a2 b2)
-    (measured on the installed Pinocchio wheel; another build could differ, and that test would say so).
-    The outputs must not alias the inputs."""
-    for i in range(3):
-        for k in range(3):
-            if i < 2:
-                Rout[i, k] = (Ra[i, 0] * Rb[0, k] + Ra[i, 1] * Rb[1, k]) + Ra[i, 2] * Rb[2, k]
-            else:
-                Rout[i, k] = Ra[i, 0] * Rb[0, k] + (Ra[i, 1] * Rb[1, k] + Ra[i, 2] * Rb[2, k])
-        if i < 2:
-            pout[i] = pa[i] + ((Ra[i, 0] * pb[0] + Ra[i, 1] * pb[1]) + Ra[i, 2] * pb[2])
-        else:
-            pout[i] = pa[i] + (Ra[i, 0] * pb[0] + (Ra[i, 1] * pb[1] + Ra[i, 2] * pb[2]))
 
 
 @njit(cache=True)

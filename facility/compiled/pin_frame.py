@@ -13,7 +13,7 @@ memory, which no algorithm reallocates, so a kernel reads them by address every 
 The formulas are Pinocchio's (frames.hxx, details::translateJointJacobian): oMf = oMi * placement,
 J_LWA column = [v - p_f x w; w], classical acceleration = a_LWA + w_LWA x v_LWA with
 v_LWA = R_i (v + w x p), and the sums in Eigen's order for a fixed 3x3 times a 3-vector on this
-build (rows 0-1 as one SSE2 packet, ((a0 + a1) + a2); row 2 by the scalar reduction, a0 + (a1 + a2)).
+build (facility.eigen_products: rows 0-1 ((a0 + a1) + a2), row 2 a0 + (a1 + a2)).
 That order is a property of the Pinocchio build, not of the maths, so ``check_against_pinocchio``
 compares the kernels with Pinocchio's own calls on random states (tests/test_compiled_facility.py runs
 it, beside the traces' bit-identity tests, on the installed build).
@@ -24,16 +24,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["mat3_vec_into", "frame_placement_into", "frame_jacobian_lwa_into", "frame_classical_lwa_into",
+from facility.eigen_products import mat3_vec_into  # Eigen's summation order (that module)
+
+__all__ = ["frame_placement_into", "frame_jacobian_lwa_into", "frame_classical_lwa_into",
            "check_against_pinocchio"]
-
-
-@njit(cache=True)
-def mat3_vec_into(R, x, out):
-    """out = R x for a 3x3 R in Eigen's summation order (rows 0-1 packet-wise, row 2 scalar)."""
-    for i in range(2):
-        out[i] = R[i, 0] * x[0] + R[i, 1] * x[1] + R[i, 2] * x[2]
-    out[2] = R[2, 0] * x[0] + (R[2, 1] * x[1] + R[2, 2] * x[2])
 
 
 @njit(cache=True)

@@ -34,6 +34,7 @@ from facility.compiled import contact_kernels as CK
 from facility.compiled import kernels as K
 from facility.compiled.cfunc import call_jitted, call_jitted_i64
 from facility.compiled.friction_kernels import _f64_ptr, _i64_ptr
+from facility.eigen_products import sum3  # Eigen's summation order of a 3x3 product's row
 
 __all__ = ["free_pass", "contact_pass", "pass_table", "pass_arg_types", "X_SIZE", "PX_SIZE"]
 
@@ -134,32 +135,22 @@ def _law(ws, ix, fx, nle, J, drift, bl):
 
 
 @njit(cache=True)
-def _dot3(i, a0, a1, a2):
-    """Row ``i`` of Eigen's 3 x 3 (column-major) times 3 x n product from its three terms, in Eigen's order: rows
-    0 and 1 are one SSE packet, (a0 + a1) + a2; row 2 is the scalar tail, a0 + (a1 + a2) (found on 1000 random
-    SE3 products against Pinocchio's; tests/test_compiled_cycle.py)."""
-    if i < 2:
-        return (a0 + a1) + a2
-    return a0 + (a1 + a2)
-
-
-@njit(cache=True)
 def _frame_terms(fx, px):
     """Pinocchio's updateFramePlacement and getFrameJacobian(LOCAL_WORLD_ALIGNED) of the tool frame, from what
     computeAllTerms left in Data (oMi of the frame's joint, the WORLD Jacobian J), in Pinocchio's operations and
     their order (frames.hxx: oMf = oMi * placement; details::translateJointJacobian: each column of the joint's
     support copied, its linear part minus oMf.translation x its angular part; Eigen's cross, its small
-    products' order (_dot3), no FMA): into ``px`` (J, H = oMf.homogeneous) and Data.oMf[frame], as the two calls
+    products' order (sum3), no FMA): into ``px`` (J, H = oMf.homogeneous) and Data.oMf[frame], as the two calls
     leave it. tests/test_compiled_cycle.py checks the traces bit for bit against the readable stages."""
     o = carray(_f64_ptr(fx[X_OMI]), (12,))  # Eigen's SE3: R column-major (R[i, k] = o[i + 3 k]), then p
     f = carray(_f64_ptr(fx[X_OMF]), (12,))
     fr, fp, H = px[PX_FR:PX_FR + 9], px[PX_FP:PX_FP + 3], px[PX_H:PX_H + 16]
     for i in range(3):
         for k in range(3):
-            r = _dot3(i, o[i] * fr[3 * k], o[i + 3] * fr[1 + 3 * k], o[i + 6] * fr[2 + 3 * k])
+            r = sum3(i, o[i] * fr[3 * k], o[i + 3] * fr[1 + 3 * k], o[i + 6] * fr[2 + 3 * k])
             f[i + 3 * k] = r
             H[4 * i + k] = r
-        p = o[9 + i] + _dot3(i, o[i] * fp[0], o[i + 3] * fp[1], o[i + 6] * fp[2])
+        p = o[9 + i] + sum3(i, o[i] * fp[0], o[i + 3] * fp[1], o[i + 6] * fp[2])
         f[9 + i] = p
         H[4 * i + 3] = p
     H[12], H[13], H[14], H[15] = 0.0, 0.0, 0.0, 1.0

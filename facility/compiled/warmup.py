@@ -311,6 +311,12 @@ def warm_up_facility_contact() -> None:
                                          ty(f2), ty(f2), ty(f2)))
     FCK.base_contact_into.compile((ty(f1), ty(i1), ty(i1), ty(f1), ty(i1), ty(f2)) + (ty(f1),) * 4
                                   + (ty(f2), ty(f2), ty(f1), ty(True)))
+    # The client KUKA's IK, called by its address from client_command_into: compiled here for the types
+    # kuka_workspace.bind_client_kuka passes (the workspace's views), not by the readable warm-up
+    # (facility.kuka_ik.kernels.warm_up leaves it to the compiled cycle, cold start).
+    from facility.kuka_ik.kernels import rig_command_into
+
+    rig_command_into.compile((ty(f1), ty(f2), ty(f1), ty(f1), ty(f1), ty(0.0), ty(f1), ty(f1)))
 
 
 def warm_up_contact() -> None:
