@@ -20,7 +20,7 @@ import numpy as np
 
 __all__ = ["warm_up_for", "warm_up_check_row", "COMPILE_MESSAGE"]
 
-COMPILE_MESSAGE = ("compiling the 1 ms kernels, first run only (about 25 s on 2 cores; "
+COMPILE_MESSAGE = ("compiling the 1 ms kernels, first run only (about 30 s on 2 cores; "
                    "later runs load them from numba's cache)")
 # Past this, a warm-up that found every cache file is compiling anyway (a stale cache,
 # e.g. after a source edit): say so then. A cache load takes ~0.2 s.
