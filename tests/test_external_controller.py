@@ -204,30 +204,32 @@ def test_a_non_loopback_host_needs_allow_remote(tmp_path):
 
 @pytest.mark.parametrize("wait", ["block", "spin"])
 def test_a_stalling_client_in_realtime_holds_the_last_torque_then_times_out(tmp_path, wait):
-    # The default hold (10 cycles) and the widest budget: the stop needs 11 misses of at
-    # least 0.9 ms each, well inside the 50 ms stall even when this shared VM runs the
-    # emulator slower than real time (a heavily loaded VM can still deschedule the client
-    # for over 10 ms at another time: then the stop comes early, and this test says so).
-    port, hold = free_port(), 10
+    # A 30-cycle hold and the widest budget: the stop needs 31 misses of at least 0.9 ms
+    # each, well inside the 100 ms stall even when this VM runs the emulator slower than real
+    # time. With the default hold (10 cycles) the test failed on a clean CI machine: the
+    # spinning loop and the suite's other work left the client descheduled for over 10 ms
+    # before the stall (stop at 0.439 s), which is the rule working, not this test's case.
+    port, hold = free_port(), 30
     client = subprocess.Popen([sys.executable, str(ROOT / "tests" / "external_clients.py"), "stall", str(port), "0.5",
-                               "0.05"],
+                               "0.1"],
                               stderr=subprocess.PIPE, text=True)
     try:
-        s = run_scenario(external("paper_sim_jt", 1.5, port, mode="realtime", reply_budget_us=900, wait=wait),
+        s = run_scenario(external("paper_sim_jt", 1.5, port, mode="realtime", max_missed=hold, reply_budget_us=900,
+                                  wait=wait),
                          tmp_path / "rt", paced=True, handle_sigint=False)
     finally:
         try:
             client.wait(timeout=20)
         finally:
             client.kill()
-    assert s["controller_config"]["parameters"]["max_missed"] == hold  # the default
+    assert s["controller_config"]["parameters"]["max_missed"] == hold
     stop = s["safety_stop"]
     assert stop["rule"] == "controller_timeout" and stop["channel"] == "missed_packets", stop
     assert stop["value"] == hold + 1 and stop["limit"] == hold
     trace = read_trace(tmp_path / "rt")[0]
     assert_stop_trace_complete(s, trace, tmp_path / "rt")
     k = int(round(stop["t_s"] / 1e-3))
-    assert 0.49 + hold * 1e-3 <= stop["t_s"] <= 0.5 + 0.05  # the stall began at 0.5 s and lasts 50 ms
+    assert 0.49 + hold * 1e-3 <= stop["t_s"] <= 0.5 + 0.1  # the stall began at 0.5 s and lasts 100 ms
     tau = np.column_stack([trace[f"tau_cmd_{i}"] for i in range(1, 8)])
     held = tau[k - hold:k + 1]  # the hold cycles and the stopping row: all the last torque received
     np.testing.assert_array_equal(held, np.broadcast_to(tau[k - hold - 1], held.shape))
